@@ -1,0 +1,39 @@
+# The two set-up commands: `make run` (the full stack with the dashboard) and `make test`.
+# Both create .venv and install the project on first use, so they work from a fresh clone.
+
+VENV ?= .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed-stamp
+ARGS ?=
+
+.PHONY: run test lint format bench browser clean
+
+$(STAMP): pyproject.toml
+	python3 -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e '.[dev]'
+	touch $(STAMP)
+
+run: $(STAMP)
+	$(VENV)/bin/brooks up $(ARGS)
+
+test: $(STAMP) browser
+	$(PY) -m ruff check .
+	$(PY) -m pytest $(ARGS)
+
+browser:
+	@bash scripts/install-chromium.sh
+
+lint: $(STAMP)
+	$(PY) -m ruff check .
+	$(PY) -m ruff format --check .
+
+format: $(STAMP)
+	$(PY) -m ruff format .
+	$(PY) -m ruff check --fix .
+
+bench: $(STAMP)
+	for b in bench/bench_*.py; do $(PY) $$b || exit 1; done
+
+clean:
+	rm -rf $(VENV) .pytest_cache

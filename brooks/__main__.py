@@ -1,0 +1,5 @@
+import sys
+
+from brooks.cli import main
+
+sys.exit(main())

@@ -1,0 +1,263 @@
+"""The one Zenoh helper every service uses: config from CLI flags, sessions, typed pub/sub/query.
+
+Services take a ``BusConfig`` (where the router is, which namespace); ``open_session`` turns it
+into a session. ``Inbox`` decodes samples on Zenoh's thread into a queue and counts and logs
+what it rejects, so a malformed message never reaches a service's logic.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import queue
+import threading
+from dataclasses import dataclass, field
+from typing import Any
+
+import zenoh
+
+from brooks.codec import DecodeError, decode, encode
+from brooks.keys import DEFAULT_NAMESPACE, Keys, check_namespace
+
+log = logging.getLogger("brooks.bus")
+
+DEFAULT_PORT = 7447
+LEASE_MS = 2000
+"""Transport lease: a hung (not dead) process loses its liveliness tokens within ~this."""
+
+
+@dataclass
+class BusConfig:
+    """How a process joins the Zenoh network."""
+
+    connect: list[str] = field(default_factory=lambda: [f"tcp/127.0.0.1:{DEFAULT_PORT}"])
+    listen: list[str] = field(default_factory=list)
+    mode: str = "client"
+    namespace: str = DEFAULT_NAMESPACE
+    multicast: bool = False
+    overrides: dict[str, str] = field(default_factory=dict)  # raw KEY -> JSON5 value
+
+    @property
+    def keys(self) -> Keys:
+        return Keys(self.namespace)
+
+    def to_args(self) -> list[str]:
+        """The CLI flags that recreate this config in a child process."""
+        args = ["--mode", self.mode, "--namespace", self.namespace]
+        for e in self.connect:
+            args += ["--connect", e]
+        for e in self.listen:
+            args += ["--listen", e]
+        if self.multicast:
+            args.append("--multicast")
+        for k, v in self.overrides.items():
+            args += ["--cfg", f"{k}:{v}"]
+        return args
+
+
+def add_bus_args(parser: argparse.ArgumentParser) -> None:
+    """Add the shared Zenoh flags (as in zenoh-python's examples)."""
+    g = parser.add_argument_group("zenoh")
+    g.add_argument("--connect", action="append", default=None, metavar="ENDPOINT",
+                   help=f"router endpoint (default tcp/127.0.0.1:{DEFAULT_PORT})")
+    g.add_argument("--listen", action="append", default=None, metavar="ENDPOINT")
+    g.add_argument("--mode", choices=["client", "peer", "router"], default="client")
+    g.add_argument("--namespace", default=DEFAULT_NAMESPACE, help="key prefix (default brooks)")
+    g.add_argument("--multicast", action="store_true", help="enable multicast scouting")
+    g.add_argument("--cfg", action="append", default=[], metavar="KEY:JSON5",
+                   help="raw Zenoh config override")
+
+
+def bus_from_args(args: argparse.Namespace, parser: argparse.ArgumentParser) -> BusConfig:
+    """Build a BusConfig from parsed flags; bad values exit 2 through ``parser.error``."""
+    overrides = {}
+    for item in args.cfg:
+        key, sep, value = item.partition(":")
+        if not sep or not key:
+            parser.error(f"--cfg {item!r}: expected KEY:JSON5")
+        overrides[key] = value
+    try:
+        check_namespace(args.namespace)
+    except ValueError as exc:
+        parser.error(str(exc))
+    connect = args.connect
+    if connect is None:
+        connect = [] if args.mode == "router" else [f"tcp/127.0.0.1:{DEFAULT_PORT}"]
+    return BusConfig(connect=connect, listen=args.listen or [], mode=args.mode,
+                     namespace=args.namespace, multicast=args.multicast, overrides=overrides)
+
+
+def zenoh_config(bus: BusConfig) -> zenoh.Config:
+    """Translate a BusConfig into a zenoh.Config (JSON5 values, see zenoh-viser-notes)."""
+    conf = zenoh.Config()
+    conf.insert_json5("mode", json.dumps(bus.mode))
+    if bus.connect:
+        conf.insert_json5("connect/endpoints", json.dumps(bus.connect))
+        conf.insert_json5("connect/timeout_ms", "-1" if bus.mode != "router" else "0")
+    if bus.listen:
+        conf.insert_json5("listen/endpoints", json.dumps(bus.listen))
+    conf.insert_json5("scouting/multicast/enabled", json.dumps(bus.multicast))
+    conf.insert_json5("transport/link/tx/lease", str(LEASE_MS))
+    for key, value in bus.overrides.items():
+        conf.insert_json5(key, value)
+    return conf
+
+
+def router_bus(port: int, namespace: str = DEFAULT_NAMESPACE) -> BusConfig:
+    """Config of an embedded router listening on 127.0.0.1:port."""
+    return BusConfig(connect=[], listen=[f"tcp/127.0.0.1:{port}"], mode="router",
+                     namespace=namespace)
+
+
+def client_bus(port: int, namespace: str = DEFAULT_NAMESPACE) -> BusConfig:
+    """Config of a client of the router at 127.0.0.1:port."""
+    return BusConfig(connect=[f"tcp/127.0.0.1:{port}"], namespace=namespace)
+
+
+def open_session(bus: BusConfig) -> zenoh.Session:
+    """Open a session; use it as ``with open_session(bus) as session:``."""
+    return zenoh.open(zenoh_config(bus))
+
+
+def publisher(session: zenoh.Session, key: str):
+    """A reliable publisher that blocks rather than silently drops under load."""
+    return session.declare_publisher(
+        key,
+        congestion_control=zenoh.CongestionControl.BLOCK,
+        reliability=zenoh.Reliability.RELIABLE,
+    )
+
+
+def put(pub, msg: Any) -> None:
+    """Encode and publish one message."""
+    pub.put(encode(msg))
+
+
+class Inbox:
+    """A subscriber handler: decode each sample, queue ``(key, message)``, count rejects.
+
+    Runs on Zenoh's thread and never blocks; the service reads ``inbox.queue``.
+    """
+
+    def __init__(self, expected: type | tuple[type, ...] | None = None, name: str = "inbox"):
+        self.expected = expected if isinstance(expected, tuple) or expected is None else (expected,)
+        self.name = name
+        self.queue: queue.SimpleQueue = queue.SimpleQueue()
+        self.accepted = 0
+        self.rejected = 0
+        self._lock = threading.Lock()
+
+    def __call__(self, sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)
+        try:
+            msg = decode(sample.payload.to_bytes())
+            if self.expected is not None and not isinstance(msg, self.expected):
+                raise DecodeError(f"unexpected message type {type(msg).__name__}")
+        except DecodeError as exc:
+            with self._lock:
+                self.rejected += 1
+                n = self.rejected
+            if n <= 10 or n % 100 == 0:
+                log.warning("%s: rejected message #%d on %s: %s", self.name, n, key, exc)
+            return
+        with self._lock:
+            self.accepted += 1
+        self.queue.put((key, msg))
+
+    def get(self, timeout: float | None = None):
+        """Next ``(key, message)`` or None after ``timeout`` seconds."""
+        try:
+            return self.queue.get(timeout=timeout)
+        except queue.Empty:
+            return None
+
+    def drain(self) -> list:
+        """Everything queued now."""
+        out = []
+        while True:
+            try:
+                out.append(self.queue.get_nowait())
+            except queue.Empty:
+                return out
+
+
+def request(session: zenoh.Session, key: str, msg: Any, expected: type | None = None,
+            timeout: float = 5.0) -> list:
+    """Send a request to a queryable; return the decoded replies (bad replies are dropped)."""
+    out = []
+    for reply in session.get(key, payload=encode(msg), timeout=timeout):
+        if reply.ok is None:
+            continue
+        try:
+            out.append(decode(reply.ok.payload.to_bytes(), expected))
+        except DecodeError as exc:
+            log.warning("bad reply on %s: %s", key, exc)
+    return out
+
+
+def serve(session: zenoh.Session, key: str, handler, expected: type | None = None,
+          name: str = "queryable"):
+    """Declare a queryable whose ``handler(request) -> reply message`` runs on Zenoh's thread.
+
+    A request that does not decode gets a ``Reply(ok=False)`` and is counted.
+    """
+    from brooks.messages import Reply  # local: messages import codec only
+
+    stats = {"rejected": 0}
+
+    def on_query(query: zenoh.Query) -> None:
+        try:
+            payload = query.payload.to_bytes() if query.payload is not None else b""
+            req = decode(payload, expected) if expected is not None else payload
+        except DecodeError as exc:
+            stats["rejected"] += 1
+            log.warning("%s: rejected request: %s", name, exc)
+            query.reply(query.key_expr, encode(Reply(ok=False, message=f"bad request: {exc}")))
+            return
+        try:
+            result = handler(req)
+        except Exception as exc:  # a handler bug must not kill the service
+            log.exception("%s: handler failed", name)
+            result = Reply(ok=False, message=f"error: {exc}")
+        query.reply(query.key_expr, encode(result))
+
+    q = session.declare_queryable(key, on_query)
+    q.stats = stats
+    return q
+
+
+def alive_names(session: zenoh.Session, key: str, timeout: float = 1.0) -> set[str]:
+    """The last chunk of every liveliness token matching ``key`` now."""
+    names = set()
+    for reply in session.liveliness().get(key, timeout=timeout):
+        if reply.ok is not None:
+            names.add(str(reply.ok.key_expr).rsplit("/", 1)[-1])
+    return names
+
+
+class Liveliness:
+    """Tracks the tokens under a key expression; ``names`` is the live set, kept current."""
+
+    def __init__(self, session: zenoh.Session, key: str):
+        self._lock = threading.Lock()
+        self._names: set[str] = set()
+        self.changed = threading.Event()
+        self._sub = session.liveliness().declare_subscriber(key, self._on, history=True)
+
+    def _on(self, sample: zenoh.Sample) -> None:
+        name = str(sample.key_expr).rsplit("/", 1)[-1]
+        with self._lock:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self._names.add(name)
+            else:
+                self._names.discard(name)
+        self.changed.set()
+
+    @property
+    def names(self) -> set[str]:
+        with self._lock:
+            return set(self._names)
+
+    def undeclare(self) -> None:
+        self._sub.undeclare()

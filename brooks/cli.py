@@ -1,0 +1,49 @@
+"""The ``brooks`` command: one subcommand per service or tool, each dispatched lazily.
+
+Each target is ``module:function`` taking the remaining argv and returning an exit code; argument
+parsing lives there, beside the service's ``main(config, ...)``.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+COMMANDS = {
+    "up": ("services.supervisor.up:cli", "run the whole stack with the dashboard"),
+    "run": ("services.supervisor.headless:cli", "run the stack headless for N ticks, write metrics"),
+    "sim": ("services.sim.service:cli", "the simulator service"),
+    "behaviour": ("services.behaviours.runner:cli", "run one behaviour as a service"),
+    "arbiter": ("services.arbiter.service:cli", "the arbiter service"),
+    "mapper": ("services.mapper.service:cli", "the mapper service"),
+    "viewer": ("viewer.app:cli", "the web dashboard"),
+    "map": ("services.mapper.mapcli:cli", "inspect, convert and render .map files"),
+    "ps": ("services.supervisor.ctl:cli_ps", "list the supervisor's services"),
+    "kill": ("services.supervisor.ctl:cli_kill", "stop a service"),
+    "start": ("services.supervisor.ctl:cli_start", "start a service"),
+    "restart": ("services.supervisor.ctl:cli_restart", "restart a service"),
+    "swap": ("services.supervisor.ctl:cli_swap", "replace a running behaviour by another"),
+    "down": ("services.supervisor.ctl:cli_down", "stop the whole stack"),
+}
+
+
+def usage() -> str:
+    rows = "\n".join(f"  {name:<10} {help_}" for name, (_, help_) in COMMANDS.items())
+    return f"usage: brooks COMMAND [ARGS...]\n\ncommands:\n{rows}\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ("-h", "--help"):
+        print(usage(), end="")
+        return 0 if argv else 2
+    name, rest = argv[0], argv[1:]
+    if name not in COMMANDS:
+        print(f"brooks: unknown command {name!r}\n\n{usage()}", file=sys.stderr, end="")
+        return 2
+    module, func = COMMANDS[name][0].split(":")
+    return int(getattr(importlib.import_module(module), func)(rest) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

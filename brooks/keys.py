@@ -1,0 +1,118 @@
+"""Every Zenoh key expression Brooks uses, in one place (docs/protocol.md describes each).
+
+Keys live under a namespace (default ``brooks``) so parallel tests and fleets never collide,
+and per-robot keys under the robot id: ``<ns>/<robot>/sonar``.
+"""
+
+from __future__ import annotations
+
+import re
+
+DEFAULT_NAMESPACE = "brooks"
+_CHUNK = re.compile(r"^[A-Za-z0-9_.\-]+$")
+
+
+def check_chunk(text: str, what: str) -> str:
+    """Return ``text`` if it is a safe single key chunk (letters, digits, ``_.-``), else raise."""
+    if not _CHUNK.match(text or ""):
+        raise ValueError(f"{what} {text!r}: use letters, digits, '_', '.' or '-' only")
+    return text
+
+
+def check_namespace(ns: str) -> str:
+    """A namespace is one or more chunks separated by '/'."""
+    for part in (ns or "").split("/"):
+        check_chunk(part, "namespace part")
+    return ns
+
+
+class Keys:
+    """Key expressions under one namespace."""
+
+    def __init__(self, namespace: str = DEFAULT_NAMESPACE):
+        self.ns = check_namespace(namespace)
+
+    # per robot, published by the simulator
+    def sonar(self, robot: str) -> str:
+        return f"{self.ns}/{robot}/sonar"
+
+    def odom(self, robot: str) -> str:
+        return f"{self.ns}/{robot}/odom"
+
+    def truth(self, robot: str) -> str:
+        return f"{self.ns}/{robot}/truth"
+
+    def robot_info(self, robot: str) -> str:
+        """Queryable (simulator): the robot's RobotInfo."""
+        return f"{self.ns}/{robot}/info"
+
+    # per robot, control
+    def cmd(self, robot: str) -> str:
+        return f"{self.ns}/{robot}/cmd"
+
+    def desire(self, robot: str, name: str) -> str:
+        return f"{self.ns}/{robot}/desire/{name}"
+
+    def desires(self, robot: str) -> str:
+        return f"{self.ns}/{robot}/desire/*"
+
+    def arbiter_status(self, robot: str) -> str:
+        return f"{self.ns}/{robot}/arbiter/status"
+
+    # per robot, mapping
+    def map_pose(self, robot: str) -> str:
+        return f"{self.ns}/{robot}/map/pose"
+
+    def map_points(self, robot: str) -> str:
+        return f"{self.ns}/{robot}/map/points"
+
+    def map_lines(self, robot: str) -> str:
+        return f"{self.ns}/{robot}/map/lines"
+
+    def map_snapshot(self, robot: str) -> str:
+        """Queryable (mapper): the whole map so far, for late joiners."""
+        return f"{self.ns}/{robot}/map/snapshot"
+
+    # global
+    def world(self) -> str:
+        """Queryable (simulator): WorldInfo."""
+        return f"{self.ns}/world"
+
+    def clock(self) -> str:
+        return f"{self.ns}/clock"
+
+    def sim_control(self) -> str:
+        """Queryable (simulator): pause, resume, reset, teleport, status."""
+        return f"{self.ns}/sim/control"
+
+    def supervisor(self) -> str:
+        """Queryable (supervisor): list, kill, start, restart, swap, down."""
+        return f"{self.ns}/supervisor"
+
+    # liveliness tokens
+    def alive(self, process: str) -> str:
+        """Every process holds one: ``<ns>/alive/<process name>``."""
+        return f"{self.ns}/alive/{process}"
+
+    def alive_all(self) -> str:
+        return f"{self.ns}/alive/*"
+
+    def alive_behaviour(self, robot: str, name: str) -> str:
+        """Held by a behaviour runner; the arbiter waits only for live behaviours."""
+        return f"{self.ns}/{robot}/alive/behaviour/{name}"
+
+    def alive_behaviours(self, robot: str) -> str:
+        return f"{self.ns}/{robot}/alive/behaviour/*"
+
+    def alive_controller(self, robot: str, name: str) -> str:
+        """Held by whatever commands a robot (the arbiter); in lock-step the simulator waits
+        for a command from every robot that has one."""
+        return f"{self.ns}/{robot}/alive/controller/{name}"
+
+    def alive_controllers(self, robot: str) -> str:
+        return f"{self.ns}/{robot}/alive/controller/*"
+
+
+def last_chunk(key: str) -> str:
+    """The final chunk of a key: the behaviour name of a desire key, for example."""
+    return str(key).rsplit("/", 1)[-1]

@@ -1,0 +1,53 @@
+"""Requests and replies of the control queryables (simulator and supervisor)."""
+
+from __future__ import annotations
+
+from brooks.codec import message
+
+
+@message
+class SimControl:
+    """Ask the simulator to ``pause``, ``resume``, ``reset``, ``teleport`` or report ``status``."""
+
+    op: str
+    robot: str = ""
+    x: float = 0.0  # m, for teleport
+    y: float = 0.0
+    theta: float = 0.0  # rad
+
+
+@message
+class Reply:
+    """Answer to a control request."""
+
+    ok: bool
+    message: str = ""
+
+
+@message
+class ServiceInfo:
+    """One row of the supervisor's service table."""
+
+    name: str
+    kind: str  # "sim", "behaviour", "arbiter", "mapper", "viewer"
+    impl: str  # for behaviours, the registered behaviour name it runs
+    pid: int  # 0 when not running
+    state: str  # "running", "stopped", "backoff", "failed"
+    restarts: int
+    uptime_s: float
+
+
+@message
+class SupervisorRequest:
+    """``list``, ``kill``, ``start``, ``restart``, ``swap`` (name -> impl) or ``down``."""
+
+    op: str
+    name: str = ""
+    impl: str = ""
+
+
+@message
+class SupervisorReply:
+    ok: bool
+    message: str = ""
+    services: list[ServiceInfo] | None = None

@@ -1,0 +1,111 @@
+"""Commands, behaviour desires and the arbiter's account of who won."""
+
+from __future__ import annotations
+
+import math
+
+from brooks.codec import DecodeError, message
+
+ABSURD_VEL = 5.0  # m/s; a command beyond this is rejected, below it the robot's limits clamp it
+ABSURD_ROT_VEL = 10.0  # rad/s
+ABSURD_HEADING = 4 * math.pi  # rad
+
+
+@message
+class Command:
+    """Motion command for one robot: velocity plus a heading change or a rotational velocity.
+
+    ``tick`` is the sensor tick this command answers. Neither ``heading`` nor ``rot_vel`` set
+    means no rotation.
+    """
+
+    robot: str
+    tick: int
+    t: float  # s
+    v: float  # m/s, forward
+    heading: float | None = None  # rad, change of heading relative to the current one
+    rot_vel: float | None = None  # rad/s
+    source: str = ""
+
+    def validate(self):
+        if self.heading is not None and self.rot_vel is not None:
+            raise DecodeError("heading and rot_vel exclude each other")
+        if abs(self.v) > ABSURD_VEL:
+            raise DecodeError(f"v: {self.v} m/s is absurd (limit {ABSURD_VEL})")
+        if self.rot_vel is not None and abs(self.rot_vel) > ABSURD_ROT_VEL:
+            raise DecodeError(f"rot_vel: {self.rot_vel} rad/s is absurd")
+        if self.heading is not None and abs(self.heading) > ABSURD_HEADING:
+            raise DecodeError(f"heading: {self.heading} rad is absurd")
+
+
+@message
+class Channel:
+    """One desired value with its strength in [0, 1] (ARIA's ArActionDesired channel)."""
+
+    value: float
+    strength: float = 1.0
+
+    def validate(self):
+        if not 0.0 <= self.strength <= 1.0:
+            raise DecodeError(f"strength {self.strength} outside [0, 1]")
+
+
+@message
+class Desire:
+    """A behaviour's wish for one tick; every channel None means "no opinion".
+
+    Units: vel m/s, heading rad (change), rot_vel rad/s, max_vel / max_neg_vel m/s,
+    max_rot_vel rad/s. The limit channels combine by the most restrictive value.
+    """
+
+    robot: str
+    name: str
+    tick: int
+    t: float
+    priority: int
+    state: str
+    vel: Channel | None = None
+    heading: Channel | None = None
+    rot_vel: Channel | None = None
+    max_vel: Channel | None = None
+    max_neg_vel: Channel | None = None
+    max_rot_vel: Channel | None = None
+
+    @property
+    def has_opinion(self) -> bool:
+        return any(
+            c is not None
+            for c in (
+                self.vel,
+                self.heading,
+                self.rot_vel,
+                self.max_vel,
+                self.max_neg_vel,
+                self.max_rot_vel,
+            )
+        )
+
+
+@message
+class BehaviourStatus:
+    """The arbiter's view of one behaviour at one tick."""
+
+    name: str
+    priority: int
+    state: str
+    alive: bool
+    answered: bool  # its desire for this tick arrived in time
+    active: bool  # it had an opinion
+    suppressed: bool  # it had an opinion but higher priorities left it no strength
+
+
+@message
+class ArbiterStatus:
+    """Who won this tick and the command that resulted."""
+
+    robot: str
+    tick: int
+    t: float
+    winner: str  # highest-priority behaviour whose desire shaped the command, "" for none
+    behaviours: list[BehaviourStatus]
+    cmd: Command

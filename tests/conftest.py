@@ -1,0 +1,94 @@
+"""Shared fixtures: a real embedded Zenoh router on a free loopback port, and real services.
+
+``router`` opens a router session in the test process (multicast off); ``services`` starts
+``brooks`` subcommands as separate processes connected to it and always tears them down;
+``client`` is a Zenoh session for the test itself.
+"""
+
+from __future__ import annotations
+
+import time
+import uuid
+
+import pytest
+
+from brooks import bus
+from brooks.procs import Child, free_port
+
+
+class Router:
+    def __init__(self):
+        self.port = free_port()
+        self.namespace = f"t{uuid.uuid4().hex[:8]}"
+        self.session = bus.open_session(bus.router_bus(self.port, self.namespace))
+
+    @property
+    def bus(self) -> bus.BusConfig:
+        """Client config for this router, with a namespace unique to the test."""
+        return bus.client_bus(self.port, self.namespace)
+
+    @property
+    def keys(self):
+        return self.bus.keys
+
+
+@pytest.fixture
+def router():
+    r = Router()
+    yield r
+    r.session.close()
+
+
+@pytest.fixture
+def client(router):
+    with bus.open_session(router.bus) as session:
+        yield session
+
+
+class Services:
+    """Start ``brooks CMD ARGS`` processes on the test's router; stop all at teardown."""
+
+    def __init__(self, router: Router, tmp_path):
+        self.router = router
+        self.tmp_path = tmp_path
+        self.children: list[Child] = []
+
+    def start(self, name: str, *args: str) -> Child:
+        argv = [*args, *self.router.bus.to_args()]
+        child = Child(name, argv, self.tmp_path / f"{name}-{len(self.children)}.log")
+        self.children.append(child)
+        return child
+
+    def stop_all(self):
+        for child in reversed(self.children):
+            child.stop()
+
+    def logs(self) -> str:
+        return "\n".join(f"--- {c.name} ---\n{c.log_text()[-4000:]}" for c in self.children)
+
+
+@pytest.fixture
+def services(router, tmp_path, request):
+    s = Services(router, tmp_path)
+    yield s
+    s.stop_all()
+    if request.node.rep_call.failed if hasattr(request.node, "rep_call") else False:
+        print(s.logs())
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    outcome = yield
+    rep = outcome.get_result()
+    setattr(item, f"rep_{rep.when}", rep)
+
+
+def wait_for(predicate, timeout: float = 20.0, interval: float = 0.02, what: str = "condition"):
+    """Poll ``predicate`` until it returns a truthy value; fail the test after ``timeout`` s."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(interval)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
