@@ -1,0 +1,63 @@
+"""Obstacle avoidance (seed section 3.1): binary control, turn hard away from what is ahead.
+
+"Ahead" means: an echo from a front transducer (heading within +-``ahead_deg``, default 50 deg,
+so transducers 1-6 of the PeopleBot ring) whose echo point lies within ``proximity`` (0.25 m)
+of the robot's *body*, not of the transducer face. The ring sits well inside the 0.34 m body
+circle, so a raw range of 0.25 m from the front transducers would already be only ~0.08 m from
+the body: measuring from the body is what makes the seed's 0.10 m goal reachable.
+
+While something is ahead the behaviour asks for a heading change of +-135 deg at 0.025 m/s
+(strength 1.0): left when the nearest echo is on the right, right when it is on the left, left
+when head-on (both sides within ``head_on_tolerance``). Once turning it keeps its direction
+until the way ahead is clear, so it does not dither in corners (seed Fig. 12c).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from services.behaviours.base import Behaviour, Observation, Wish
+
+
+class Avoid(Behaviour):
+    """States IDLE / TURN_LEFT / TURN_RIGHT; priority 70."""
+
+    name = "avoid"
+    priority = 70
+
+    def __init__(
+        self,
+        proximity: float = 0.25,  # m from the body: start turning
+        turn_heading_deg: float = 135.0,  # deg, heading change asked for while turning
+        turn_speed: float = 0.025,  # m/s, forward speed while turning
+        ahead_deg: float = 50.0,  # deg, transducers within +- this count as "ahead"
+        head_on_tolerance: float = 0.02,  # m, left and right this close count as head-on
+        **base,
+    ):
+        super().__init__(**base)
+        self.proximity = float(proximity)
+        self.turn_heading = math.radians(float(turn_heading_deg))
+        self.turn_speed = float(turn_speed)
+        self.ahead = math.radians(float(ahead_deg))
+        self.head_on_tolerance = float(head_on_tolerance)
+
+    def update(self, obs: Observation) -> Wish | None:
+        clear = obs.clearances(self.radius)
+        ahead = np.abs(obs.sonar_heading) <= self.ahead + 1e-9
+        near = ahead & (clear < self.proximity)
+        if not near.any():
+            self.state = "IDLE"
+            return None
+        if self.state == "IDLE":
+            left = clear[ahead & (obs.sonar_heading > 0)]
+            right = clear[ahead & (obs.sonar_heading < 0)]
+            min_left = left.min() if left.size else math.inf
+            min_right = right.min() if right.size else math.inf
+            if min_left < min_right - self.head_on_tolerance:
+                self.state = "TURN_RIGHT"  # obstacle on the left
+            else:
+                self.state = "TURN_LEFT"  # obstacle on the right, or head-on
+        sign = 1.0 if self.state == "TURN_LEFT" else -1.0
+        return Wish(vel=self.turn_speed, heading=sign * self.turn_heading)

@@ -1,0 +1,195 @@
+"""The behaviour SDK: an abstract ``Behaviour``, its ``Observation`` in and its ``Wish`` out.
+
+A behaviour is a pure decision object (in the spirit of py_trees): it never touches Zenoh. The
+runner (``services.behaviours.runner``) or an in-process loop (``services.arbiter.inprocess``)
+feeds it observations and turns its wishes into ``brooks.messages.Desire``.
+
+Lifecycle, in order:
+
+1. ``__init__(**config)``: configuration only (numbers, seeds); no I/O, no robot knowledge.
+2. ``setup(info)``: once, with the robot's ``RobotInfo``, before the first tick.
+3. ``initialise()``: on activation (after ``setup``; again after a reset).
+4. ``update(obs) -> Wish | None``: every tick; pure, must not block; ``None`` = no opinion.
+5. ``terminate()``: once at shutdown.
+
+Behaviours are found by name through the ``brooks.behaviours`` entry-point group.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from importlib.metadata import entry_points
+
+import numpy as np
+
+from brooks.messages import Channel, Desire, Odom, RobotInfo, Sonar
+
+GROUP = "brooks.behaviours"
+CHANNELS = ("vel", "heading", "rot_vel", "max_vel", "max_neg_vel", "max_rot_vel")
+
+
+@dataclass
+class Observation:
+    """What a behaviour sees at one tick: one sonar sweep and the odometry of the same tick.
+
+    Sonar ranges are m from each transducer's face (``== max_range`` means no echo); the
+    transducer poses are in the robot frame (x forward, y left, m; heading rad, CCW).
+    Odometry is the robot's own estimate (world frame, m, rad, m/s, rad/s).
+    """
+
+    tick: int
+    t: float  # s
+    ranges: np.ndarray  # m, one per transducer
+    sonar_x: np.ndarray  # m
+    sonar_y: np.ndarray  # m
+    sonar_heading: np.ndarray  # rad
+    max_range: float  # m
+    x: float = 0.0  # m
+    y: float = 0.0  # m
+    theta: float = 0.0  # rad
+    v: float = 0.0  # m/s
+    w: float = 0.0  # rad/s
+    stall: bool = False
+
+    @classmethod
+    def from_messages(cls, info: RobotInfo, odom: Odom, sonar: Sonar) -> Observation:
+        """Pair one tick's Odom and Sonar with the robot's transducer poses."""
+        return cls(
+            tick=sonar.tick,
+            t=sonar.t,
+            ranges=np.asarray(sonar.ranges, dtype=float),
+            sonar_x=np.asarray(info.sonar_x, dtype=float),
+            sonar_y=np.asarray(info.sonar_y, dtype=float),
+            sonar_heading=np.asarray(info.sonar_heading, dtype=float),
+            max_range=sonar.max_range,
+            x=odom.x,
+            y=odom.y,
+            theta=odom.theta,
+            v=odom.v,
+            w=odom.w,
+            stall=odom.stall,
+        )
+
+    def echo_points(self) -> tuple[np.ndarray, np.ndarray]:
+        """Each reading's echo point in the robot frame, (x, y) m (no-echo rays included)."""
+        ex = self.sonar_x + self.ranges * np.cos(self.sonar_heading)
+        ey = self.sonar_y + self.ranges * np.sin(self.sonar_heading)
+        return ex, ey
+
+    def clearances(self, radius: float) -> np.ndarray:
+        """Each echo's distance from the robot body (a circle of ``radius`` m), m.
+
+        No-echo readings give ``inf``. This is the distance that matters for collisions:
+        sonar ranges start at the transducer face, well inside a PeopleBot's 0.34 m radius.
+        """
+        ex, ey = self.echo_points()
+        out = np.hypot(ex, ey) - radius
+        out[self.ranges >= self.max_range] = math.inf
+        return out
+
+
+def _channel(value) -> tuple[float, float] | None:
+    if value is None:
+        return None
+    if isinstance(value, (tuple, list)):
+        v, s = value
+        return float(v), float(s)
+    return float(value), 1.0
+
+
+@dataclass
+class Wish:
+    """A behaviour's desire for one tick, channel by channel.
+
+    Each channel is None (no opinion), a value (strength 1.0) or ``(value, strength)`` with
+    strength in [0, 1]. Units: ``vel`` m/s; ``heading`` rad, change from the current heading;
+    ``rot_vel`` rad/s (excludes ``heading``); limits ``max_vel``, ``max_neg_vel`` (magnitude of
+    the fastest reverse) m/s and ``max_rot_vel`` rad/s combine by the most restrictive.
+    """
+
+    vel: float | tuple[float, float] | None = None
+    heading: float | tuple[float, float] | None = None
+    rot_vel: float | tuple[float, float] | None = None
+    max_vel: float | tuple[float, float] | None = None
+    max_neg_vel: float | tuple[float, float] | None = None
+    max_rot_vel: float | tuple[float, float] | None = None
+
+    def __post_init__(self):
+        for name in CHANNELS:
+            setattr(self, name, _channel(getattr(self, name)))
+
+    def to_desire(
+        self, robot: str, name: str, tick: int, t: float, priority: int, state: str
+    ) -> Desire:
+        """The wire form of this wish."""
+        chans = {}
+        for c in CHANNELS:
+            val = getattr(self, c)
+            if val is not None:
+                chans[c] = Channel(value=val[0], strength=min(max(val[1], 0.0), 1.0))
+        return Desire(
+            robot=robot, name=name, tick=tick, t=t, priority=priority, state=state, **chans
+        )
+
+
+def no_opinion(robot: str, name: str, tick: int, t: float, priority: int, state: str) -> Desire:
+    """An explicit "no opinion" Desire: the runner still answers every tick."""
+    return Desire(robot=robot, name=name, tick=tick, t=t, priority=priority, state=state)
+
+
+class Behaviour(ABC):
+    """Base class of every behaviour; see the module docstring for the lifecycle.
+
+    Subclasses set ``name`` and ``priority`` as class defaults (overridable per instance with
+    the ``name`` and ``priority`` keywords) and keep ``state`` current (their FSM state's
+    name, shown on the dashboard).
+    """
+
+    name = "behaviour"
+    priority = 50
+
+    def __init__(self, *, name: str | None = None, priority: int | None = None):
+        if name is not None:
+            self.name = name
+        if priority is not None:
+            self.priority = int(priority)
+        self.info: RobotInfo | None = None
+        self.state = "IDLE"
+
+    def setup(self, info: RobotInfo) -> None:
+        """Called once with the robot's model before the first tick."""
+        self.info = info
+
+    def initialise(self) -> None:
+        """Called on activation; reset internal state here."""
+        self.state = "IDLE"
+
+    @abstractmethod
+    def update(self, obs: Observation) -> Wish | None:
+        """Decide for this tick: a Wish, or None for no opinion. Pure, never blocks."""
+
+    def terminate(self) -> None:  # noqa: B027 (an optional hook)
+        """Called once at shutdown."""
+
+    @property
+    def radius(self) -> float:
+        """The robot body radius, m (0.34 m PeopleBot before ``setup``)."""
+        return self.info.radius if self.info is not None else 0.34
+
+
+def registered() -> list[str]:
+    """Names of every behaviour registered in the ``brooks.behaviours`` entry-point group."""
+    return sorted({ep.name for ep in entry_points(group=GROUP)})
+
+
+def load_behaviour(name: str) -> type[Behaviour]:
+    """The Behaviour class registered as ``name``; KeyError lists the known names."""
+    for ep in entry_points(group=GROUP):
+        if ep.name == name:
+            cls = ep.load()
+            if not (isinstance(cls, type) and issubclass(cls, Behaviour)):
+                raise TypeError(f"entry point {name!r} ({ep.value}) is not a Behaviour class")
+            return cls
+    raise KeyError(f"unknown behaviour {name!r}; registered: {', '.join(registered()) or 'none'}")

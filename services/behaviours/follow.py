@@ -1,0 +1,99 @@
+"""Edge following (seed section 3.2): a PID on the distance to the nearest edge.
+
+The edge distance is the nearest echo's distance from the robot *body* (circle of the robot's
+radius), among the edge transducers. It is followed when within ``detect`` (1.0 m) at a set
+point of ``setpoint`` (0.5 m). The PID keeps the seed's units so its gains mean what they
+meant: error in mm, output a heading change in degrees, converted to rad at the end:
+
+    e = (distance - setpoint) in mm;  P = Kp e;  I = Ki * sum(last 50 e);  D = Kd (e - e_last)
+    out_deg = P + I + D;  edge on the left: heading = +out;  edge on the right: heading = -out
+
+So too far from a left edge (e > 0) turns left, towards it; closing in on it (e falling) turns
+right. The output is clamped to +-``max_turn_deg`` (90 deg) per tick.
+
+Edge transducers: the seed's span, headings within +-``span_deg`` (110 deg) but without the
++-90 deg side transducers (the seed's code ignored them, which made it take corners wide);
+``use_side=True`` adds them (the better variant). The followed side sticks while it still has
+an edge in range; the PID memory is cleared when following starts or the side changes.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numpy as np
+
+from services.behaviours.base import Behaviour, Observation, Wish
+
+
+class Follow(Behaviour):
+    """States IDLE / FOLLOW; priority 60."""
+
+    name = "follow"
+    priority = 60
+
+    def __init__(
+        self,
+        setpoint: float = 0.5,  # m from the body
+        detect: float = 1.0,  # m from the body: edges farther away are ignored
+        kp: float = 0.03,  # deg per mm
+        ki: float = 0.00005,  # deg per mm, on the sum of the last `window` errors
+        kd: float = 1.3,  # deg per mm of change per tick
+        window: int = 50,  # ring-buffer length for the integral
+        speed: float = 0.15,  # m/s while following
+        span_deg: float = 110.0,  # deg, edge transducers' heading span
+        use_side: bool = False,  # include the +-90 deg side transducers
+        max_turn_deg: float = 90.0,  # deg, clamp on the heading change per tick
+        **base,
+    ):
+        super().__init__(**base)
+        self.setpoint = float(setpoint)
+        self.detect = float(detect)
+        self.kp, self.ki, self.kd = float(kp), float(ki), float(kd)
+        self.errors: deque[float] = deque(maxlen=int(window))
+        self.speed = float(speed)
+        self.span = math.radians(float(span_deg))
+        self.use_side = bool(use_side)
+        self.max_turn = float(max_turn_deg)
+        self.side = 0  # +1 edge on the left, -1 on the right, 0 none
+
+    def initialise(self) -> None:
+        super().initialise()
+        self.errors.clear()
+        self.side = 0
+
+    def edge_mask(self, obs: Observation) -> np.ndarray:
+        """Which transducers look for edges."""
+        h = np.abs(obs.sonar_heading)
+        mask = h <= self.span + 1e-9
+        if not self.use_side:
+            mask &= np.abs(h - math.pi / 2) > math.radians(1.0)
+        return mask
+
+    def update(self, obs: Observation) -> Wish | None:
+        clear = obs.clearances(self.radius)
+        mask = self.edge_mask(obs) & (clear <= self.detect)
+        if not mask.any():
+            self.state, self.side = "IDLE", 0
+            self.errors.clear()
+            return None
+        _, ey = obs.echo_points()
+        sides = np.where(ey >= 0, 1, -1)
+        on_side = mask & (sides == self.side)
+        if not on_side.any():  # start, or the followed edge is gone: take the nearest
+            nearest = int(np.argmin(np.where(mask, clear, np.inf)))
+            self.side = int(sides[nearest])
+            self.errors.clear()
+            on_side = mask & (sides == self.side)
+        distance = float(clear[on_side].min())
+        self.state = "FOLLOW"
+        return Wish(vel=self.speed, heading=self.side * math.radians(self.pid(distance)))
+
+    def pid(self, distance: float) -> float:
+        """The seed's PID: distance m in, heading change deg out (clamped)."""
+        error = (distance - self.setpoint) * 1000.0  # mm
+        last = self.errors[-1] if self.errors else error
+        self.errors.append(error)
+        out = self.kp * error + self.ki * sum(self.errors) + self.kd * (error - last)
+        return max(-self.max_turn, min(self.max_turn, out))
