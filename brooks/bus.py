@@ -59,14 +59,20 @@ class BusConfig:
 def add_bus_args(parser: argparse.ArgumentParser) -> None:
     """Add the shared Zenoh flags (as in zenoh-python's examples)."""
     g = parser.add_argument_group("zenoh")
-    g.add_argument("--connect", action="append", default=None, metavar="ENDPOINT",
-                   help=f"router endpoint (default tcp/127.0.0.1:{DEFAULT_PORT})")
+    g.add_argument(
+        "--connect",
+        action="append",
+        default=None,
+        metavar="ENDPOINT",
+        help=f"router endpoint (default tcp/127.0.0.1:{DEFAULT_PORT})",
+    )
     g.add_argument("--listen", action="append", default=None, metavar="ENDPOINT")
     g.add_argument("--mode", choices=["client", "peer", "router"], default="client")
     g.add_argument("--namespace", default=DEFAULT_NAMESPACE, help="key prefix (default brooks)")
     g.add_argument("--multicast", action="store_true", help="enable multicast scouting")
-    g.add_argument("--cfg", action="append", default=[], metavar="KEY:JSON5",
-                   help="raw Zenoh config override")
+    g.add_argument(
+        "--cfg", action="append", default=[], metavar="KEY:JSON5", help="raw Zenoh config override"
+    )
 
 
 def bus_from_args(args: argparse.Namespace, parser: argparse.ArgumentParser) -> BusConfig:
@@ -84,8 +90,14 @@ def bus_from_args(args: argparse.Namespace, parser: argparse.ArgumentParser) -> 
     connect = args.connect
     if connect is None:
         connect = [] if args.mode == "router" else [f"tcp/127.0.0.1:{DEFAULT_PORT}"]
-    return BusConfig(connect=connect, listen=args.listen or [], mode=args.mode,
-                     namespace=args.namespace, multicast=args.multicast, overrides=overrides)
+    return BusConfig(
+        connect=connect,
+        listen=args.listen or [],
+        mode=args.mode,
+        namespace=args.namespace,
+        multicast=args.multicast,
+        overrides=overrides,
+    )
 
 
 def zenoh_config(bus: BusConfig) -> zenoh.Config:
@@ -106,8 +118,9 @@ def zenoh_config(bus: BusConfig) -> zenoh.Config:
 
 def router_bus(port: int, namespace: str = DEFAULT_NAMESPACE) -> BusConfig:
     """Config of an embedded router listening on 127.0.0.1:port."""
-    return BusConfig(connect=[], listen=[f"tcp/127.0.0.1:{port}"], mode="router",
-                     namespace=namespace)
+    return BusConfig(
+        connect=[], listen=[f"tcp/127.0.0.1:{port}"], mode="router", namespace=namespace
+    )
 
 
 def client_bus(port: int, namespace: str = DEFAULT_NAMESPACE) -> BusConfig:
@@ -182,11 +195,20 @@ class Inbox:
                 return out
 
 
-def request(session: zenoh.Session, key: str, msg: Any, expected: type | None = None,
-            timeout: float = 5.0) -> list:
-    """Send a request to a queryable; return the decoded replies (bad replies are dropped)."""
+def request(
+    session: zenoh.Session,
+    key: str,
+    msg: Any = None,
+    expected: type | None = None,
+    timeout: float = 5.0,
+) -> list:
+    """Send a request (``msg`` None: no payload) to a queryable; return the decoded replies.
+
+    Replies that do not decode are logged and dropped.
+    """
     out = []
-    for reply in session.get(key, payload=encode(msg), timeout=timeout):
+    payload = encode(msg) if msg is not None else None
+    for reply in session.get(key, payload=payload, timeout=timeout):
         if reply.ok is None:
             continue
         try:
@@ -196,8 +218,9 @@ def request(session: zenoh.Session, key: str, msg: Any, expected: type | None = 
     return out
 
 
-def serve(session: zenoh.Session, key: str, handler, expected: type | None = None,
-          name: str = "queryable"):
+def serve(
+    session: zenoh.Session, key: str, handler, expected: type | None = None, name: str = "queryable"
+):
     """Declare a queryable whose ``handler(request) -> reply message`` runs on Zenoh's thread.
 
     A request that does not decode gets a ``Reply(ok=False)`` and is counted.

@@ -11,7 +11,10 @@ import sys
 
 COMMANDS = {
     "up": ("services.supervisor.up:cli", "run the whole stack with the dashboard"),
-    "run": ("services.supervisor.headless:cli", "run the stack headless for N ticks, write metrics"),
+    "run": (
+        "services.supervisor.headless:cli",
+        "run the stack headless for N ticks, write metrics",
+    ),
     "sim": ("services.sim.service:cli", "the simulator service"),
     "behaviour": ("services.behaviours.runner:cli", "run one behaviour as a service"),
     "arbiter": ("services.arbiter.service:cli", "the arbiter service"),

@@ -136,12 +136,14 @@ def parse_map(text: str, source: str = "<map>") -> MapData:
     declared = data.header.get("NumLines")
     if declared is not None and declared.strip().isdigit() and int(declared) > len(data.lines):
         # Counts are hints, but a file with fewer rows than it declares was cut short.
-        raise MapError(source, len(lines), f"truncated: NumLines {declared} but "
-                       f"{len(data.lines)} LINES rows")
+        raise MapError(
+            source, len(lines), f"truncated: NumLines {declared} but {len(data.lines)} LINES rows"
+        )
     declared = data.header.get("NumPoints")
     if declared is not None and declared.strip().isdigit() and int(declared) > len(data.points):
-        raise MapError(source, len(lines), f"truncated: NumPoints {declared} but "
-                       f"{len(data.points)} DATA rows")
+        raise MapError(
+            source, len(lines), f"truncated: NumPoints {declared} but {len(data.points)} DATA rows"
+        )
     return data
 
 
@@ -177,8 +179,10 @@ def format_map(data: MapData) -> str:
     out.append(f"NumLines: {len(data.lines)}")
     out.append(f"NumPoints: {len(data.points)}")
     for obj in data.objects:
-        row = (f'Cairn: {obj.type} {_mm(obj.x)} {_mm(obj.y)} '
-               f'{math.degrees(obj.theta):.1f} "" ICON "{obj.label}"')
+        row = (
+            f"Cairn: {obj.type} {_mm(obj.x)} {_mm(obj.y)} "
+            f'{math.degrees(obj.theta):.1f} "" ICON "{obj.label}"'
+        )
         if obj.extent is not None:
             row += " " + " ".join(_mm(v) for v in obj.extent)
         out.append(row)

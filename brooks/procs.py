@@ -5,6 +5,7 @@ Used by the supervisor, ``brooks run`` and the test harness, so all three tear d
 
 from __future__ import annotations
 
+import ctypes
 import os
 import signal
 import socket
@@ -12,6 +13,14 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+
+
+def _die_with_parent() -> None:
+    """In the child: get SIGTERM when the parent dies, so a killed supervisor leaves no orphans."""
+    try:
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except OSError:
+        pass
 
 
 def free_port() -> int:
@@ -39,6 +48,7 @@ class Child:
             stdin=subprocess.DEVNULL,
             env=full_env,
             start_new_session=True,  # Ctrl-C in a terminal reaches the supervisor only
+            preexec_fn=_die_with_parent,
         )
 
     @property

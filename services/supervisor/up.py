@@ -1,0 +1,161 @@
+"""``brooks up``: an embedded Zenoh router (or a given one), then the whole stack, supervised."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import sys
+import threading
+from pathlib import Path
+
+from brooks import bus
+from brooks.keys import check_namespace
+from brooks.logs import setup_logging
+from brooks.mapfile import MapError, load_map
+from services.supervisor.ready import resume_when_ready
+from services.supervisor.supervisor import Supervisor
+from services.supervisor.table import DEFAULT_BEHAVIOURS, StackOptions, build_table
+
+log = logging.getLogger("brooks.up")
+
+
+def main(
+    opts: StackOptions,
+    port: int = bus.DEFAULT_PORT,
+    connect: list[str] | None = None,
+    namespace: str = "brooks",
+    log_dir: str | Path = "logs",
+    stop=None,
+) -> int:
+    """Run the stack until ``stop`` is set (or SIGINT/SIGTERM, or ``brooks down``)."""
+    router = None
+    if connect:
+        client = bus.BusConfig(connect=connect, namespace=namespace)
+    else:
+        router = bus.open_session(bus.router_bus(port, namespace))
+        client = bus.client_bus(port, namespace)
+        log.info("embedded Zenoh router on tcp/127.0.0.1:%d", port)
+    table = build_table(opts)
+    sup = Supervisor(client, table, log_dir)
+    if stop is not None:
+        threading.Thread(target=lambda: (stop.wait(), sup.stop.set()), daemon=True).start()
+    try:
+        with bus.open_session(client) as session:
+
+            def ready(_sup):
+                if opts.viewer:
+                    print(
+                        f"Brooks is up. Dashboard: http://127.0.0.1:{opts.viewer_port}  "
+                        f"(logs in {log_dir}/; Ctrl-C to stop)",
+                        flush=True,
+                    )
+                if opts.mode == "lockstep":
+                    threading.Thread(
+                        target=resume_when_ready,
+                        args=(session, client.keys, table, 120.0, sup.stop),
+                        daemon=True,
+                    ).start()
+
+            sup.run(session, on_ready=ready)
+    finally:
+        if router is not None:
+            router.close()
+    log.info("all services stopped")
+    return 0
+
+
+def add_stack_args(parser: argparse.ArgumentParser) -> None:
+    """Flags shared by ``brooks up`` and ``brooks run``."""
+    parser.add_argument(
+        "--map",
+        default=None,
+        help="built-in world (arena, octagon, square) or a .map path (default arena)",
+    )
+    parser.add_argument("--model", choices=["peoplebot", "p3dx"], default=None)
+    parser.add_argument("--robots", type=int, default=None, help="number of robots (default 1)")
+    parser.add_argument("--seed", type=int, default=None)
+    parser.add_argument("--mode", choices=["realtime", "lockstep"], default=None)
+    parser.add_argument("--speed", type=float, default=None, help="real-time factor (default 1)")
+    parser.add_argument(
+        "--behaviours", default=None, help=f"comma list (default {','.join(DEFAULT_BEHAVIOURS)})"
+    )
+    parser.add_argument(
+        "--start",
+        default=None,
+        metavar="X,Y,THETA",
+        help="r0's start pose, m, m, rad (default: the map's RobotHome)",
+    )
+    parser.add_argument("--no-mapper", action="store_true")
+
+
+def options_from_args(args, parser, base: StackOptions | None = None, **extra) -> StackOptions:
+    """StackOptions from flags over ``base``; a bad value exits 2 with a message."""
+    values = dict((base or StackOptions()).__dict__)
+    for name in ("map", "model", "robots", "seed", "mode", "speed"):
+        if getattr(args, name) is not None:
+            values[name] = getattr(args, name)
+    if args.behaviours is not None:
+        values["behaviours"] = tuple(b for b in args.behaviours.split(",") if b)
+    if args.start is not None:
+        try:
+            x, y, th = (float(v) for v in args.start.split(","))
+        except ValueError:
+            parser.error(f"--start {args.start!r}: expected X,Y,THETA (m, m, rad)")
+        values["start"] = (x, y, th)
+    if args.no_mapper:
+        values["mapper"] = False
+    values.update(extra)
+    if values["robots"] < 1 or values["robots"] > 200:
+        parser.error(f"--robots {values['robots']}: expected 1-200")
+    if values["speed"] <= 0:
+        parser.error(f"--speed {values['speed']}: must be positive")
+    try:
+        load_map(values["map"])
+    except MapError as exc:
+        parser.error(str(exc))
+    from services.behaviours.base import registered
+
+    known = set(registered())
+    for b in values["behaviours"]:
+        if b not in known:
+            parser.error(f"unknown behaviour {b!r}; registered: {', '.join(sorted(known))}")
+    return StackOptions(**values)
+
+
+def cli(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="brooks up", description=__doc__)
+    add_stack_args(parser)
+    parser.add_argument(
+        "--port",
+        type=int,
+        default=bus.DEFAULT_PORT,
+        help="port of the embedded router on 127.0.0.1",
+    )
+    parser.add_argument(
+        "--connect",
+        action="append",
+        default=None,
+        metavar="ENDPOINT",
+        help="join this router instead of embedding one",
+    )
+    parser.add_argument("--namespace", default="brooks")
+    parser.add_argument("--viewer-port", type=int, default=8080)
+    parser.add_argument("--no-viewer", action="store_true")
+    parser.add_argument("--log-dir", default="logs")
+    parser.add_argument("--log-level", default="INFO")
+    args = parser.parse_args(argv)
+    try:
+        check_namespace(args.namespace)
+    except ValueError as exc:
+        parser.error(str(exc))
+    opts = options_from_args(args, parser, viewer=not args.no_viewer, viewer_port=args.viewer_port)
+    setup_logging(args.log_level)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    return main(opts, args.port, args.connect, args.namespace, args.log_dir, stop)
+
+
+if __name__ == "__main__":
+    sys.exit(cli(sys.argv[1:]))
