@@ -1,0 +1,228 @@
+"""The behaviour runner: any registered Behaviour class as a Zenoh service.
+
+``brooks behaviour IMPL [--name NAME] [--robot r0] [--priority P] [--param KEY=VALUE ...]
+[--seed S]``. It subscribes to ``<ns>/<robot>/odom`` and ``sonar``, fetches ``RobotInfo`` from
+``<ns>/<robot>/info`` (retrying until the simulator answers), then declares its liveliness
+tokens ``<ns>/alive/<NAME>.<robot>`` and ``<ns>/<robot>/alive/behaviour/<NAME>``: "live" means
+"will answer". Each tick for which it holds both odom and sonar it steps the behaviour and
+publishes ``<ns>/<robot>/desire/<NAME>``, an explicit no-opinion Desire included.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import inspect
+import logging
+import signal
+import sys
+import threading
+from dataclasses import dataclass, field
+
+from brooks import bus as zbus
+from brooks.codec import DecodeError, decode
+from brooks.keys import check_chunk
+from brooks.logs import setup_logging
+from brooks.messages import Odom, RobotInfo, Sonar
+from services.behaviours.base import Behaviour, Observation, load_behaviour, no_opinion, registered
+
+log = logging.getLogger("brooks.behaviour")
+
+INFO_RETRY_S = 0.5
+
+
+@dataclass
+class RunnerOptions:
+    """What to run: the registered IMPL, its service name, robot, priority and parameters."""
+
+    impl: str
+    name: str = ""  # defaults to impl
+    robot: str = "r0"
+    priority: int | None = None  # None: the class default
+    params: dict[str, object] = field(default_factory=dict)
+    seed: int | None = None  # passed on only if the class takes a ``seed``
+
+
+class Pairer:
+    """Pairs odom and sonar of the same tick; the newest complete tick wins, older are dropped."""
+
+    def __init__(self):
+        self.odom: dict[int, Odom] = {}
+        self.sonar: dict[int, Sonar] = {}
+        self.last_tick = -1  # newest tick handed out
+
+    def add(self, msg) -> tuple[Odom, Sonar] | None:
+        """Add an Odom or Sonar; return the (odom, sonar) pair once both are in for its tick."""
+        if msg.tick <= self.last_tick:
+            return None  # stale or duplicate
+        (self.odom if isinstance(msg, Odom) else self.sonar)[msg.tick] = msg
+        tick = msg.tick
+        if tick in self.odom and tick in self.sonar:
+            pair = (self.odom.pop(tick), self.sonar.pop(tick))
+            self.last_tick = tick
+            for d in (self.odom, self.sonar):
+                for k in [k for k in d if k <= tick]:
+                    del d[k]
+            return pair
+        for d in (self.odom, self.sonar):  # bound memory when one stream stops
+            while len(d) > 8:
+                del d[min(d)]
+        return None
+
+
+def build(options: RunnerOptions) -> Behaviour:
+    """Instantiate the behaviour class with its parameters (KeyError for unknown IMPL)."""
+    cls = load_behaviour(options.impl)
+    kwargs = dict(options.params)
+    if options.seed is not None and "seed" in inspect.signature(cls.__init__).parameters:
+        kwargs.setdefault("seed", options.seed)
+    return cls(name=options.name or options.impl, priority=options.priority, **kwargs)
+
+
+def query(session, key: str, expected: type, timeout: float = 1.0):
+    """The first valid reply of a payload-less get on ``key``, or None."""
+    try:
+        for reply in session.get(key, timeout=timeout):
+            if reply.ok is not None:
+                try:
+                    return decode(reply.ok.payload.to_bytes(), expected)
+                except DecodeError as exc:
+                    log.warning("bad reply on %s: %s", key, exc)
+    except Exception as exc:  # zenoh errors while the router is away
+        log.debug("get %s failed: %s", key, exc)
+    return None
+
+
+def fetch_info(session, keys, robot: str, stop: threading.Event) -> RobotInfo | None:
+    """Ask the simulator for RobotInfo until it answers (None if stopped first)."""
+    while not stop.is_set():
+        info = query(session, keys.robot_info(robot), RobotInfo)
+        if info is not None:
+            return info
+        stop.wait(INFO_RETRY_S)
+    return None
+
+
+def main(bus: zbus.BusConfig, options: RunnerOptions, stop: threading.Event | None = None) -> int:
+    """Run one behaviour until ``stop`` is set."""
+    stop = stop or threading.Event()
+    behaviour = build(options)
+    name, robot, keys = behaviour.name, options.robot, bus.keys
+    inbox = zbus.Inbox((Odom, Sonar), name=f"{name}.{robot}")
+    with zbus.open_session(bus) as session:
+        subs = [
+            session.declare_subscriber(keys.odom(robot), inbox),
+            session.declare_subscriber(keys.sonar(robot), inbox),
+        ]
+        info = fetch_info(session, keys, robot, stop)
+        if info is None:
+            return 0
+        behaviour.setup(info)
+        behaviour.initialise()
+        pub = zbus.publisher(session, keys.desire(robot, name))
+        tokens = [
+            session.liveliness().declare_token(keys.alive(f"{name}.{robot}")),
+            session.liveliness().declare_token(keys.alive_behaviour(robot, name)),
+        ]
+        log.info("%s (%s, priority %d) live for %s", name, options.impl, behaviour.priority, robot)
+        pairer, failures = Pairer(), 0
+        while not stop.is_set():
+            item = inbox.get(timeout=0.1)
+            if item is None:
+                continue
+            pair = pairer.add(item[1])
+            if pair is None:
+                continue
+            odom, sonar = pair
+            try:
+                wish = behaviour.update(Observation.from_messages(info, odom, sonar))
+                desire = (
+                    wish.to_desire(
+                        robot, name, sonar.tick, sonar.t, behaviour.priority, behaviour.state
+                    )
+                    if wish is not None
+                    else None
+                )
+            except Exception:  # a behaviour bug costs one tick, not the service
+                failures += 1
+                if failures <= 10 or failures % 100 == 0:
+                    log.exception("%s: update failed (#%d)", name, failures)
+                desire = None
+            if desire is None:
+                desire = no_opinion(
+                    robot, name, sonar.tick, sonar.t, behaviour.priority, behaviour.state
+                )
+            zbus.put(pub, desire)
+        behaviour.terminate()
+        for tok in tokens:
+            tok.undeclare()
+        for sub in subs:
+            sub.undeclare()
+    return 0
+
+
+def parse_value(text: str):
+    """A --param value: a Python literal (number, bool, string) or else the raw text."""
+    try:
+        return ast.literal_eval(text)
+    except (ValueError, SyntaxError):
+        low = text.lower()
+        return {"true": True, "false": False}.get(low, text)
+
+
+def cli(argv: list[str]) -> int:
+    """``brooks behaviour IMPL ...``; unknown IMPL or bad flags exit 2."""
+    parser = argparse.ArgumentParser(
+        prog="brooks behaviour", description="run one registered behaviour as a service"
+    )
+    parser.add_argument("impl", help=f"registered behaviour ({', '.join(registered())})")
+    parser.add_argument("--name", default="", help="service name (default IMPL)")
+    parser.add_argument("--robot", default="r0")
+    parser.add_argument("--priority", type=int, default=None)
+    parser.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="constructor keyword argument (repeatable)",
+    )
+    parser.add_argument("--seed", type=int, default=None)
+    parser.add_argument("--log-level", default="INFO")
+    zbus.add_bus_args(parser)
+    args = parser.parse_args(argv)
+    bus = zbus.bus_from_args(args, parser)
+    if args.impl not in registered():
+        parser.error(f"unknown behaviour {args.impl!r}; registered: {', '.join(registered())}")
+    params = {}
+    for item in args.param:
+        key, sep, value = item.partition("=")
+        if not sep or not key.isidentifier():
+            parser.error(f"--param {item!r}: expected KEY=VALUE")
+        params[key] = parse_value(value)
+    name = args.name or args.impl
+    try:
+        check_chunk(name, "name")
+        check_chunk(args.robot, "robot")
+    except ValueError as exc:
+        parser.error(str(exc))
+    options = RunnerOptions(
+        impl=args.impl,
+        name=name,
+        robot=args.robot,
+        priority=args.priority,
+        params=params,
+        seed=args.seed,
+    )
+    try:
+        build(options)  # bad parameters fail here, before joining the bus
+    except (TypeError, ValueError) as exc:
+        parser.error(f"{args.impl}: bad parameters: {exc}")
+    setup_logging(args.log_level)
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    return main(bus, options, stop)
+
+
+if __name__ == "__main__":
+    sys.exit(cli(sys.argv[1:]))
