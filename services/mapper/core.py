@@ -1,0 +1,144 @@
+"""The mapper's logic without transport: odometry and sonar in, pose, point batches and lines out.
+
+Odom and sonar arrive on separate subscriptions, so they are paired by tick: a sweep waits for
+the odometry of its own tick (at most ``PAIR_WINDOW`` ticks, then it is counted and dropped).
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from dataclasses import dataclass
+
+from brooks.messages import MapLines, MapPoints, MapSnapshot, Odom, Pose, RobotInfo, Sonar
+from services.mapper.deadreckon import DeadReckoner
+from services.mapper.points import PointBatcher
+from services.mapper.ransac import LineMap
+
+log = logging.getLogger("brooks.mapper")
+
+PAIR_WINDOW = 50
+"""Ticks a sonar sweep (or a pose) is kept waiting for its partner."""
+
+
+@dataclass
+class MapperOptions:
+    robot: str = "r0"
+    batch: int = 5  # points per MapPoints batch
+    every: int = 2  # use every n-th sonar sweep
+    max_range: float = 5.0  # m, echoes at or beyond this are no points
+    line_every: int = 10  # ticks between MapLines publications (when lines changed)
+    midpoint: bool = False  # midpoint-heading dead reckoning instead of the seed's formula
+    seed: int = 0  # RANSAC seed
+
+
+class Mapper:
+    """Feed it ``on_odom`` / ``on_sonar``; it returns the messages to publish."""
+
+    def __init__(self, info: RobotInfo, options: MapperOptions):
+        self.info, self.opt = info, options
+        self.dr = DeadReckoner.from_info(info, options.midpoint)
+        self.batcher = PointBatcher(
+            info.sonar_x,
+            info.sonar_y,
+            info.sonar_heading,
+            info.max_range,
+            options.max_range,
+            options.batch,
+            options.every,
+        )
+        self.lines = LineMap(seed=options.seed)
+        self.lock = threading.Lock()  # the snapshot queryable reads from Zenoh's thread
+        self.seq = 0  # next batch number
+        self.tick = -1  # newest odometry tick
+        self.unpaired = 0  # sweeps dropped for want of odometry
+        self.resets = 0
+        self._poses: dict[int, tuple[float, float, float]] = {}
+        self._sonar: dict[int, Sonar] = {}
+        self._lines_dirty = False
+        self._lines_tick = -(10**9)
+
+    def on_odom(self, odom: Odom) -> list:
+        """Dead-reckon; returns ``[Pose, *MapPoints]`` (points if a sweep was waiting)."""
+        if self.tick >= 0 and odom.tick == self.tick:
+            return []  # a duplicate
+        if self.tick < 0 or odom.tick < self.tick:
+            self._restart(odom)
+        else:
+            self.dr.update(odom.left_ticks, odom.right_ticks)
+        self.tick = odom.tick
+        x, y, th = pose = self.dr.pose
+        self._poses[odom.tick] = pose
+        out: list = [Pose(self.opt.robot, odom.tick, odom.t, x, y, th)]
+        sweep = self._sonar.pop(odom.tick, None)
+        if sweep is not None:
+            out += self._points(sweep, pose)
+        self._expire()
+        return out
+
+    def on_sonar(self, sonar: Sonar) -> list:
+        """Map one sweep; returns the finished MapPoints batches."""
+        pose = self._poses.get(sonar.tick)
+        if pose is None:
+            self._sonar[sonar.tick] = sonar
+            self._expire()
+            return []
+        return self._points(sonar, pose)
+
+    def lines_due(self, tick: int, t: float) -> MapLines | None:
+        """All lines, if they changed and ``line_every`` ticks have passed since the last ones."""
+        if not self._lines_dirty or tick - self._lines_tick < self.opt.line_every:
+            return None
+        self._lines_dirty, self._lines_tick = False, tick
+        with self.lock:
+            flat = self.lines.segments().ravel().tolist()
+        return MapLines(self.opt.robot, tick, t, flat)
+
+    def snapshot(self) -> MapSnapshot:
+        """Every point and line so far."""
+        with self.lock:
+            xy = self.lines.xy.ravel().tolist()
+            flat = self.lines.segments().ravel().tolist()
+            return MapSnapshot(self.opt.robot, max(self.tick, 0), self.seq - 1, xy, flat)
+
+    def _restart(self, odom: Odom) -> None:
+        """First odometry, or the tick went backwards (a simulator reset)."""
+        if self.tick >= 0:
+            self.resets += 1
+            log.warning(
+                "odometry tick went back from %d to %d: restarting dead reckoning at the "
+                "start pose",
+                self.tick,
+                odom.tick,
+            )
+            self._poses.clear()
+            self._sonar.clear()
+        if odom.tick == 0 or self.tick >= 0:
+            i = self.info
+            self.dr.reset(i.start_x, i.start_y, i.start_theta, odom.left_ticks, odom.right_ticks)
+        else:  # joined a running simulation: all we can do is start from its odometry
+            log.warning(
+                "joined at tick %d: starting dead reckoning from the odometry pose", odom.tick
+            )
+            self.dr.reset(odom.x, odom.y, odom.theta, odom.left_ticks, odom.right_ticks)
+
+    def _points(self, sonar: Sonar, pose) -> list[MapPoints]:
+        out = []
+        for flat in self.batcher.add(pose, sonar.ranges):
+            out.append(MapPoints(self.opt.robot, sonar.tick, sonar.t, self.seq, flat))
+            self.seq += 1
+            with self.lock:
+                self._lines_dirty |= self.lines.add(flat)
+        return out
+
+    def _expire(self) -> None:
+        old = self.tick - PAIR_WINDOW
+        for tick in [k for k in self._sonar if k < old]:
+            del self._sonar[tick]
+            self.unpaired += 1
+            if self.unpaired <= 10 or self.unpaired % 100 == 0:
+                log.warning(
+                    "dropped sonar tick %d: no odometry for it (%d so far)", tick, self.unpaired
+                )
+        for tick in [k for k in self._poses if k < old]:
+            del self._poses[tick]

@@ -1,0 +1,103 @@
+"""``brooks map``: inspect, render and convert ``.map`` files, and save a running mapper's map.
+
+    brooks map info FILE                 counts, bounds (m) and start pose
+    brooks map render FILE -o out.png    draw it (``--scale`` px per m)
+    brooks map convert FILE -o out.map   normalise (recount the header, mm integers)
+    brooks map save [--robot r0] -o out.map|out.png [bus flags]   fetch the mapper's snapshot
+
+A file that does not parse prints ``file:line: reason`` and exits 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+
+from brooks import bus as zbus
+from brooks.mapfile import MapError, load_map
+from brooks.messages import MapSnapshot, RobotInfo
+from services.mapper.export import render_png, save_map, to_mapdata
+
+
+def _load(path: str):
+    try:
+        return load_map(path)
+    except MapError as exc:
+        print(str(exc), file=sys.stderr)
+        return None
+
+
+def cmd_info(args) -> int:
+    data = _load(args.file)
+    if data is None:
+        return 2
+    (x0, y0), (x1, y1) = data.bounds()
+    sx, sy, sth = data.start_pose()
+    print(f"file: {args.file}")
+    print(f"lines: {len(data.lines)}")
+    print(f"points: {len(data.points)}")
+    print(f"objects: {len(data.objects)}")
+    print(f"bounds_m: {x0:.3f} {y0:.3f} {x1:.3f} {y1:.3f}")
+    print(f"start_pose: {sx:.3f} {sy:.3f} {math.degrees(sth):.1f}deg")
+    return 0
+
+
+def cmd_render(args) -> int:
+    data = _load(args.file)
+    if data is None:
+        return 2
+    render_png(data, scale=args.scale).save(args.output)
+    print(f"wrote {args.output}")
+    return 0
+
+
+def cmd_convert(args) -> int:
+    data = _load(args.file)
+    if data is None:
+        return 2
+    save_map(data, args.output)
+    print(f"wrote {args.output}")
+    return 0
+
+
+def cmd_save(args, bus: zbus.BusConfig) -> int:
+    keys = bus.keys
+    with zbus.open_session(bus) as session:
+        snaps = zbus.request(
+            session, keys.map_snapshot(args.robot), None, MapSnapshot, timeout=args.timeout
+        )
+        if not snaps:
+            print(f"no mapper answered on {keys.map_snapshot(args.robot)}", file=sys.stderr)
+            return 1
+        infos = zbus.request(session, keys.robot_info(args.robot), None, RobotInfo, timeout=2.0)
+    snap = snaps[0]
+    home = (infos[0].start_x, infos[0].start_y, infos[0].start_theta) if infos else None
+    save_map(to_mapdata(snap.xy, snap.lines, home, name=args.robot), args.output)
+    print(f"wrote {args.output}: {len(snap.xy) // 2} points, {len(snap.lines) // 4} lines")
+    return 0
+
+
+def cli(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="brooks map", description=__doc__.split("\n\n")[0])
+    sub = parser.add_subparsers(dest="cmd", required=True)
+    p = sub.add_parser("info", help="counts, bounds and start pose")
+    p.add_argument("file")
+    p = sub.add_parser("render", help="draw a .map to PNG")
+    p.add_argument("file")
+    p.add_argument("-o", "--output", required=True)
+    p.add_argument("--scale", type=float, default=50.0, help="pixels per metre (default 50)")
+    p = sub.add_parser("convert", help="normalise a .map")
+    p.add_argument("file")
+    p.add_argument("-o", "--output", required=True)
+    p = sub.add_parser("save", help="save a running mapper's map (.map or .png)")
+    p.add_argument("--robot", default="r0")
+    p.add_argument("-o", "--output", required=True)
+    p.add_argument("--timeout", type=float, default=5.0, help="s to wait for the mapper")
+    zbus.add_bus_args(p)
+    args = parser.parse_args(argv)
+    if args.cmd == "render" and not args.scale > 0:
+        parser.error("--scale must be positive")
+    if args.cmd == "save":
+        return cmd_save(args, zbus.bus_from_args(args, p))
+    return {"info": cmd_info, "render": cmd_render, "convert": cmd_convert}[args.cmd](args)

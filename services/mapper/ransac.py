@@ -1,0 +1,319 @@
+"""Wall lines from sonar map points: seeded RANSAC, total-least-squares refit, gap splitting and
+merging, incremental so that adding a batch of points is cheap.
+
+``LineMap.add(xy)`` first gives each new point to an existing line it lies on (within ``tol`` of
+the line and ``gap`` of its ends), which updates that line's moments and extent in O(1). Points
+on no line wait in a pool; when ``trigger`` new ones have gathered, RANSAC runs on the pool only:
+hypotheses through a random point and a random neighbour (within ``reach``) are scored on a
+subsample, the best one's inliers are refit by total least squares (PCA, so vertical walls are
+as good as horizontal ones), split where consecutive inliers are more than ``gap`` apart, and
+each piece with ``min_points`` points and ``min_length`` length becomes a line. A line is
+merged with an earlier one that is parallel (``merge_angle``), collinear (within ``2 tol``) and
+overlapping or nearly touching (``gap``). A new piece must also hold ``min_density`` points per
+metre and ``contrast`` times what the pool's points would put in its band if they were spread
+evenly over their bounding box, and sparse tails are trimmed, so that scattered outliers do not
+line up into walls. Every distance is m, angles rad.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class Line:
+    """A wall line: moments of its inlier points, its TLS fit and its extent along the fit."""
+
+    n: float = 0.0
+    sx: float = 0.0
+    sy: float = 0.0
+    sxx: float = 0.0
+    sxy: float = 0.0
+    syy: float = 0.0
+    cx: float = 0.0  # centroid, m
+    cy: float = 0.0
+    dx: float = 1.0  # unit direction
+    dy: float = 0.0
+    t0: float = 0.0  # extent along the direction from the centroid, m
+    t1: float = 0.0
+
+    @classmethod
+    def from_points(cls, pts: np.ndarray) -> Line:
+        line = cls()
+        line.absorb(pts)
+        return line
+
+    def absorb(self, pts: np.ndarray) -> None:
+        """Add points to the moments, refit, and stretch the extent to cover them."""
+        ends = self.endpoints() if self.n else None
+        x, y = pts[:, 0], pts[:, 1]
+        self.n += len(pts)
+        self.sx += float(x.sum())
+        self.sy += float(y.sum())
+        self.sxx += float(x @ x)
+        self.sxy += float(x @ y)
+        self.syy += float(y @ y)
+        self._fit()
+        t = self.along(pts)
+        lo, hi = float(t.min()), float(t.max())
+        if ends is not None:
+            te = self.along(ends.reshape(2, 2))
+            lo, hi = min(lo, float(te.min())), max(hi, float(te.max()))
+        self.t0, self.t1 = lo, hi
+
+    def merge(self, other: Line) -> None:
+        """Take over another line's points and extent."""
+        ends = np.vstack((self.endpoints().reshape(2, 2), other.endpoints().reshape(2, 2)))
+        for f in ("n", "sx", "sy", "sxx", "sxy", "syy"):
+            setattr(self, f, getattr(self, f) + getattr(other, f))
+        self._fit()
+        t = self.along(ends)
+        self.t0, self.t1 = float(t.min()), float(t.max())
+
+    def _fit(self) -> None:
+        n = self.n
+        self.cx, self.cy = self.sx / n, self.sy / n
+        cxx = self.sxx / n - self.cx * self.cx
+        cxy = self.sxy / n - self.cx * self.cy
+        cyy = self.syy / n - self.cy * self.cy
+        a = 0.5 * math.atan2(2.0 * cxy, cxx - cyy)  # principal axis of the scatter
+        self.dx, self.dy = math.cos(a), math.sin(a)
+
+    def along(self, pts: np.ndarray) -> np.ndarray:
+        return (pts[:, 0] - self.cx) * self.dx + (pts[:, 1] - self.cy) * self.dy
+
+    def endpoints(self) -> np.ndarray:
+        """``[x1, y1, x2, y2]``, m."""
+        return np.array(
+            [
+                self.cx + self.t0 * self.dx,
+                self.cy + self.t0 * self.dy,
+                self.cx + self.t1 * self.dx,
+                self.cy + self.t1 * self.dy,
+            ]
+        )
+
+    @property
+    def length(self) -> float:
+        return self.t1 - self.t0
+
+
+def _lines_through(p: np.ndarray, q: np.ndarray):
+    """Unit normals (H, 2) and offsets (H,) of the lines through point pairs (H, 2)."""
+    d = q - p
+    norm = np.hypot(d[:, 0], d[:, 1])
+    norm[norm == 0] = 1.0
+    nrm = np.column_stack((-d[:, 1], d[:, 0])) / norm[:, None]
+    return nrm, (nrm * p).sum(axis=1)
+
+
+class LineMap:
+    """All points seen so far and the wall lines extracted from them (see the module doc)."""
+
+    def __init__(
+        self,
+        tol: float = 0.05,
+        gap: float = 0.5,
+        min_points: int = 12,
+        min_length: float = 0.3,
+        merge_angle: float = math.radians(5.0),
+        reach: float = 1.0,
+        hypotheses: int = 64,
+        sample: int = 1500,
+        min_density: float = 3.0,
+        contrast: float = 3.0,
+        trigger: int = 40,
+        seed: int = 0,
+    ):
+        self.tol, self.gap, self.min_points, self.min_length = tol, gap, min_points, min_length
+        self.merge_angle, self.reach, self.hypotheses, self.sample = (
+            merge_angle,
+            reach,
+            hypotheses,
+            sample,
+        )
+        self.trigger, self.min_density, self.contrast = trigger, min_density, contrast
+        self.rng = np.random.default_rng(seed)
+        self.lines: list[Line] = []
+        self._xy = np.empty((1024, 2))
+        self._count = 0
+        self._pool = np.empty((0, 2))
+        self._pool_new = 0
+
+    @property
+    def xy(self) -> np.ndarray:
+        """Every point added so far, (N, 2) m."""
+        return self._xy[: self._count]
+
+    @property
+    def pool_size(self) -> int:
+        return len(self._pool)
+
+    def segments(self) -> np.ndarray:
+        """The lines as (L, 4) ``[x1, y1, x2, y2]`` rows, m."""
+        rows = [ln.endpoints() for ln in self.lines if ln.length >= self.min_length]
+        return np.array(rows).reshape(-1, 4)
+
+    def add(self, xy, extract: bool | None = None) -> bool:
+        """Add points (N, 2) m; returns True when a line appeared, grew or merged.
+
+        RANSAC over the pool runs when ``trigger`` new pool points have gathered, or always with
+        ``extract=True`` (never with ``extract=False``).
+        """
+        pts = np.asarray(xy, dtype=float).reshape(-1, 2)
+        self._store(pts)
+        changed = False
+        if len(pts) and self.lines:
+            pts, changed = self._assign(pts)
+        if len(pts):
+            self._pool = np.vstack((self._pool, pts))
+            self._pool_new += len(pts)
+        run = self._pool_new >= self.trigger if extract is None else extract
+        if run and len(self._pool) >= self.min_points:
+            self._pool_new = 0
+            changed |= self._extract()
+        return changed
+
+    def _store(self, pts: np.ndarray) -> None:
+        need = self._count + len(pts)
+        if need > len(self._xy):
+            grown = np.empty((max(need, 2 * len(self._xy)), 2))
+            grown[: self._count] = self._xy[: self._count]
+            self._xy = grown
+        self._xy[self._count : need] = pts
+        self._count = need
+
+    def _arrays(self):
+        c = np.array([(ln.cx, ln.cy) for ln in self.lines])
+        d = np.array([(ln.dx, ln.dy) for ln in self.lines])
+        t = np.array([(ln.t0, ln.t1) for ln in self.lines])
+        return c, d, t
+
+    def _assign(self, pts: np.ndarray) -> tuple[np.ndarray, bool]:
+        """Give points to the nearest line they lie on; return the rest."""
+        c, d, t = self._arrays()
+        rel = pts[:, None, :] - c[None, :, :]  # (N, L, 2)
+        along = (rel * d[None]).sum(axis=2)
+        off = np.abs(rel[..., 0] * d[None, :, 1] - rel[..., 1] * d[None, :, 0])
+        ok = (
+            (off < self.tol)
+            & (along > t[None, :, 0] - self.gap)
+            & (along < t[None, :, 1] + self.gap)
+        )
+        off = np.where(ok, off, np.inf)
+        best = off.argmin(axis=1)
+        hit = np.isfinite(off[np.arange(len(pts)), best])
+        touched = np.unique(best[hit])
+        for k in touched:
+            self.lines[k].absorb(pts[hit & (best == k)])
+        if len(touched):
+            self._merge_pass([self.lines[k] for k in touched])
+        return pts[~hit], bool(len(touched))
+
+    def _extract(self) -> bool:
+        """RANSAC rounds over the pool until a few rounds find nothing."""
+        found, failures = False, 0
+        while len(self._pool) >= self.min_points and failures < 3:
+            new = self._round()
+            if not new:
+                failures += 1
+                continue
+            failures = 0
+            found = True
+            for line in new:
+                self.lines.append(line)
+                self._merge_pass([line])
+        return found
+
+    def _round(self) -> list[Line]:
+        """One RANSAC hypothesis search on the pool; returns the accepted new lines."""
+        pool, rng = self._pool, self.rng
+        sub = (
+            pool
+            if len(pool) <= self.sample
+            else pool[rng.choice(len(pool), self.sample, replace=False)]
+        )
+        h = self.hypotheses
+        p = sub[rng.integers(len(sub), size=h)]
+        dist = np.hypot(sub[None, :, 0] - p[:, None, 0], sub[None, :, 1] - p[:, None, 1])
+        near = (dist > self.tol) & (dist < self.reach)
+        pick = np.where(near, rng.random(near.shape), -1.0).argmax(axis=1)
+        valid = near[np.arange(h), pick]
+        if not valid.any():
+            return []
+        nrm, off = _lines_through(p[valid], sub[pick[valid]])
+        score = (np.abs(sub @ nrm.T - off[None, :]) < self.tol).sum(axis=0)
+        k = int(score.argmax())
+        inl = np.abs(pool @ nrm[k] - off[k]) < self.tol
+        if inl.sum() < self.min_points:
+            return []
+        fit = Line.from_points(pool[inl])  # refit, then take the refit line's inliers
+        rel = pool - (fit.cx, fit.cy)
+        inl = np.abs(rel[:, 0] * fit.dy - rel[:, 1] * fit.dx) < self.tol
+        idx = np.flatnonzero(inl)
+        t = fit.along(pool[idx])
+        order = np.argsort(t)
+        idx, t = idx[order], t[order]
+        breaks = np.flatnonzero(np.diff(t) > self.gap) + 1
+        span = pool.max(axis=0) - pool.min(axis=0)
+        background = len(pool) / max(float(span[0] * span[1]), 1.0) * 2 * self.tol  # per m
+        density = max(self.min_density, self.contrast * background)
+        taken = np.zeros(len(pool), dtype=bool)
+        lines = []
+        for piece, tp in zip(np.split(idx, breaks), np.split(t, breaks), strict=True):
+            piece = self._trim(piece, tp, density)
+            if len(piece) >= self.min_points and len(piece) >= density * self.min_length:
+                lines.append(Line.from_points(pool[piece]))
+                taken[piece] = True
+        self._pool = pool[~taken]
+        return lines
+
+    def _trim(self, piece: np.ndarray, t: np.ndarray, density: float) -> np.ndarray:
+        """Drop sparse tails: keep from the first to the last window of ``min_points`` points
+        dense to at least ``density`` per m (``t`` sorted, m); nothing if under ``min_length``."""
+        m = self.min_points
+        if len(piece) < m:
+            return piece[:0]
+        span = t[m - 1 :] - t[: len(t) - m + 1]
+        dense = np.flatnonzero(span * density <= m)  # windows with at least density per m
+        if not len(dense) or t[dense[-1] + m - 1] - t[dense[0]] < self.min_length:
+            return piece[:0]
+        return piece[dense[0] : dense[-1] + m]
+
+    def _merge_pass(self, changed: list[Line]) -> None:
+        """Merge each changed line with any parallel, collinear, overlapping line."""
+        todo = list(changed)
+        while todo:
+            a = todo.pop()
+            if a not in self.lines:
+                continue
+            for b in self.lines:
+                if b is not a and self._mergeable(a, b):
+                    a.merge(b)
+                    self.lines.remove(b)
+                    todo.append(a)
+                    break
+
+    def _mergeable(self, a: Line, b: Line) -> bool:
+        cos = abs(a.dx * b.dx + a.dy * b.dy)
+        if cos < math.cos(self.merge_angle):
+            return False
+        eb = b.endpoints().reshape(2, 2)
+        ea = a.endpoints().reshape(2, 2)
+        rel_b = eb - (a.cx, a.cy)
+        if np.abs(rel_b[:, 0] * a.dy - rel_b[:, 1] * a.dx).max() > 2 * self.tol:
+            rel_a = ea - (b.cx, b.cy)
+            if np.abs(rel_a[:, 0] * b.dy - rel_a[:, 1] * b.dx).max() > 2 * self.tol:
+                return False
+        tb = a.along(eb)
+        return tb.max() >= a.t0 - self.gap and tb.min() <= a.t1 + self.gap
+
+
+def extract_lines(xy, seed: int = 0, **params) -> np.ndarray:
+    """All wall lines in one go: (L, 4) ``[x1, y1, x2, y2]`` rows, m."""
+    lm = LineMap(seed=seed, **params)
+    lm.add(xy, extract=True)
+    return lm.segments()

@@ -1,0 +1,172 @@
+"""The mapper service: ``brooks mapper [--robot r0] [--batch 5] [--every 2] [--max-range 5.0]
+[--line-every 10]``.
+
+Passive: it listens to ``odom`` and ``sonar``, publishes the dead-reckoned ``map/pose`` every tick,
+``map/points`` per batch and ``map/lines`` when they change (at most every ``--line-every``
+ticks), and serves ``map/snapshot``. It holds ``<ns>/alive/mapper.<robot>`` but no controller
+token, so the simulator never waits for it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import threading
+
+from brooks import bus as zbus
+from brooks.codec import DecodeError, decode
+from brooks.keys import check_chunk
+from brooks.logs import setup_logging
+from brooks.messages import MapLines, MapPoints, Odom, Pose, RobotInfo, Sonar
+from services.mapper.core import Mapper, MapperOptions
+
+log = logging.getLogger("brooks.mapper")
+
+INFO_RETRY_S = 0.5
+
+
+def fetch(session, key: str, expected: type, timeout: float = 2.0):
+    """The first reply on ``key`` that decodes as ``expected`` (a request with no payload)."""
+    try:
+        for reply in session.get(key, timeout=timeout):
+            if reply.ok is None:
+                continue
+            try:
+                return decode(reply.ok.payload.to_bytes(), expected)
+            except DecodeError as exc:
+                log.warning("bad reply on %s: %s", key, exc)
+    except Exception as exc:  # zenoh errors while the router is away
+        log.debug("get %s failed: %s", key, exc)
+    return None
+
+
+def fetch_info(session, keys, robot: str, stop: threading.Event) -> RobotInfo | None:
+    """Ask the simulator for RobotInfo until it answers (None if stopped first)."""
+    while not stop.is_set():
+        info = fetch(session, keys.robot_info(robot), RobotInfo)
+        if info is not None:
+            return info
+        stop.wait(INFO_RETRY_S)
+    return None
+
+
+def main(bus: zbus.BusConfig, options: MapperOptions, stop: threading.Event | None = None) -> int:
+    """Map one robot until ``stop`` is set."""
+    stop = stop or threading.Event()
+    robot, keys = options.robot, bus.keys
+    inbox = zbus.Inbox((Odom, Sonar), name=f"mapper.{robot}")
+    with zbus.open_session(bus) as session:
+        subs = [
+            session.declare_subscriber(keys.odom(robot), inbox),
+            session.declare_subscriber(keys.sonar(robot), inbox),
+        ]
+        info = fetch_info(session, keys, robot, stop)
+        if info is None:
+            return 0
+        mapper = Mapper(info, options)
+        pubs = {
+            Pose: zbus.publisher(session, keys.map_pose(robot)),
+            MapPoints: zbus.publisher(session, keys.map_points(robot)),
+            MapLines: zbus.publisher(session, keys.map_lines(robot)),
+        }
+        queryable = zbus.serve(
+            session,
+            keys.map_snapshot(robot),
+            lambda _req: mapper.snapshot(),
+            name=f"mapper.{robot}.snapshot",
+        )
+        token = session.liveliness().declare_token(keys.alive(f"mapper.{robot}"))
+        log.info("mapper live for %s (%s, %d transducers)", robot, info.model, len(info.sonar_x))
+        failures = 0
+        while not stop.is_set():
+            item = inbox.get(timeout=0.1)
+            if item is None:
+                continue
+            msg = item[1]
+            try:
+                out = mapper.on_odom(msg) if isinstance(msg, Odom) else mapper.on_sonar(msg)
+                lines = mapper.lines_due(msg.tick, msg.t)
+                if lines is not None:
+                    out.append(lines)
+            except Exception:  # a mapping bug costs one message, not the service
+                failures += 1
+                if failures <= 10 or failures % 100 == 0:
+                    log.exception("mapper: update failed (#%d)", failures)
+                continue
+            for m in out:
+                zbus.put(pubs[type(m)], m)
+        log.info(
+            "mapper stopping: %d points, %d lines, %d batches, %d unpaired sweeps, "
+            "%d rejected messages",
+            len(mapper.lines.xy),
+            len(mapper.lines.lines),
+            mapper.seq,
+            mapper.unpaired,
+            inbox.rejected,
+        )
+        token.undeclare()
+        queryable.undeclare()
+        for sub in subs:
+            sub.undeclare()
+    return 0
+
+
+def positive(kind):
+    def parse(text: str):
+        value = kind(text)
+        if not value > 0:
+            raise argparse.ArgumentTypeError(f"{text}: must be positive")
+        return value
+
+    return parse
+
+
+def cli(argv: list[str]) -> int:
+    """``brooks mapper ...``; bad flags exit 2."""
+    parser = argparse.ArgumentParser(prog="brooks mapper", description=__doc__.split("\n\n")[1])
+    parser.add_argument("--robot", default="r0")
+    parser.add_argument("--batch", type=positive(int), default=5, help="points per batch")
+    parser.add_argument(
+        "--every", type=positive(int), default=2, help="use every n-th sonar sweep (default 2)"
+    )
+    parser.add_argument(
+        "--max-range",
+        type=positive(float),
+        default=5.0,
+        help="m; echoes at or beyond it are not points (default 5.0)",
+    )
+    parser.add_argument(
+        "--line-every",
+        type=positive(int),
+        default=10,
+        help="ticks between line publications (default 10)",
+    )
+    parser.add_argument(
+        "--midpoint",
+        action="store_true",
+        help="midpoint-heading dead reckoning (default: the seed's formula)",
+    )
+    parser.add_argument("--seed", type=int, default=0, help="RANSAC seed")
+    parser.add_argument("--log-level", default="INFO")
+    zbus.add_bus_args(parser)
+    args = parser.parse_args(argv)
+    bus = zbus.bus_from_args(args, parser)
+    try:
+        check_chunk(args.robot, "robot")
+    except ValueError as exc:
+        parser.error(str(exc))
+    options = MapperOptions(
+        robot=args.robot,
+        batch=args.batch,
+        every=args.every,
+        max_range=args.max_range,
+        line_every=args.line_every,
+        midpoint=args.midpoint,
+        seed=args.seed,
+    )
+    setup_logging(args.log_level)
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    return main(bus, options, stop)
