@@ -10,6 +10,11 @@ While something is ahead the behaviour asks for a heading change of +-135 deg at
 (strength 1.0): left when the nearest echo is on the right, right when it is on the left, left
 when head-on (both sides within ``head_on_tolerance``). Once turning it keeps its direction
 until the way ahead is clear, so it does not dither in corners (seed Fig. 12c).
+
+Two additions to the seed, found by tuning in ``services.arbiter.inprocess``: the +-90 deg side
+transducers also trigger, at ``side_proximity`` (0.12 m), since a convex corner can slip between
+the front rays; and closer than ``stop_distance`` (0.12 m) the turn is made on the spot, since
+the robot's rotation cannot reverse at once and 0.025 m/s forward pushed it into corners.
 """
 
 from __future__ import annotations
@@ -34,6 +39,8 @@ class Avoid(Behaviour):
         turn_speed: float = 0.025,  # m/s, forward speed while turning
         ahead_deg: float = 50.0,  # deg, transducers within +- this count as "ahead"
         head_on_tolerance: float = 0.02,  # m, left and right this close count as head-on
+        side_proximity: float = 0.12,  # m from the body, for the +-90 deg side transducers
+        stop_distance: float = 0.12,  # m from the body: closer than this, turn on the spot
         **base,
     ):
         super().__init__(**base)
@@ -42,17 +49,22 @@ class Avoid(Behaviour):
         self.turn_speed = float(turn_speed)
         self.ahead = math.radians(float(ahead_deg))
         self.head_on_tolerance = float(head_on_tolerance)
+        self.side_proximity = float(side_proximity)
+        self.stop_distance = float(stop_distance)
 
     def update(self, obs: Observation) -> Wish | None:
         clear = obs.clearances(self.radius)
-        ahead = np.abs(obs.sonar_heading) <= self.ahead + 1e-9
-        near = ahead & (clear < self.proximity)
+        h = np.abs(obs.sonar_heading)
+        ahead = h <= self.ahead + 1e-9
+        side = np.abs(h - math.pi / 2) < math.radians(1.0)
+        near = (ahead & (clear < self.proximity)) | (side & (clear < self.side_proximity))
         if not near.any():
             self.state = "IDLE"
             return None
         if self.state == "IDLE":
-            left = clear[ahead & (obs.sonar_heading > 0)]
-            right = clear[ahead & (obs.sonar_heading < 0)]
+            look = ahead | side
+            left = clear[look & (obs.sonar_y > 0)]
+            right = clear[look & (obs.sonar_y < 0)]
             min_left = left.min() if left.size else math.inf
             min_right = right.min() if right.size else math.inf
             if min_left < min_right - self.head_on_tolerance:
@@ -60,4 +72,5 @@ class Avoid(Behaviour):
             else:
                 self.state = "TURN_LEFT"  # obstacle on the right, or head-on
         sign = 1.0 if self.state == "TURN_LEFT" else -1.0
-        return Wish(vel=self.turn_speed, heading=sign * self.turn_heading)
+        speed = self.turn_speed if clear[near].min() >= self.stop_distance else 0.0
+        return Wish(vel=speed, heading=sign * self.turn_heading)

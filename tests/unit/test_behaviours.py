@@ -122,10 +122,16 @@ def test_avoid_head_on_turns_left():
     assert a.state == "TURN_LEFT"
 
 
-def test_avoid_ignores_side_and_rear():
+def test_avoid_ignores_far_side_and_rear():
     a = make(Avoid)
-    assert a.update(obs(with_range(0, 0.05))) is None  # 90 deg side
+    assert a.update(obs(with_range(0, 0.2))) is None  # 90 deg side, outside 0.12 m
     assert a.update(obs(with_range(11, 0.05))) is None  # behind
+
+
+def test_avoid_close_side_obstacle_turns_away_on_the_spot():
+    a = make(Avoid)
+    w = a.update(obs(with_range(7, 0.08)))  # -90 deg side (right), inside 0.12 m
+    assert a.state == "TURN_LEFT" and w.vel[0] == 0.0  # closer than stop_distance
 
 
 def test_follow_idle_beyond_detect():
