@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from brooks.mapfile import load_map
 from services.arbiter.resolver import resolve
 from services.behaviours.base import Behaviour, Observation, load_behaviour
-from services.sim.simulator import Simulator, SimConfig
+from services.sim.simulator import SimConfig, Simulator
 
 DEFAULT_BEHAVIOURS = ("avoid", "follow", "wander")
 
