@@ -1,0 +1,219 @@
+"""`brooks up` as a real process with its embedded router; live operations through the CLI.
+
+Lock-step mode: the simulator waits for a command for every tick, so "no tick without a command"
+is checked exactly by the tick numbers of the commands, not by timing.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import uuid
+
+import pytest
+from conftest import wait_for
+
+from brooks import bus
+from brooks.messages import ArbiterStatus, Command, Truth
+from brooks.procs import free_port
+
+
+class Stack:
+    """A `brooks up` process plus a Zenoh session of the test's own on its router."""
+
+    def __init__(self, tmp_path, *args: str):
+        self.port = free_port()
+        self.ns = f"t{uuid.uuid4().hex[:8]}"
+        self.log = open(tmp_path / "up.log", "wb")
+        self.log_path = tmp_path / "up.log"
+        self.proc = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "brooks",
+                "up",
+                "--port",
+                str(self.port),
+                "--namespace",
+                self.ns,
+                "--no-viewer",
+                "--log-dir",
+                str(tmp_path / "logs"),
+                *args,
+            ],
+            stdout=self.log,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+        )
+        self.bus = bus.client_bus(self.port, self.ns)
+        self.keys = self.bus.keys
+        self.session = bus.open_session(self.bus)
+        self.cmds = bus.Inbox(Command)
+        self.status = bus.Inbox(ArbiterStatus)
+        self.truth = bus.Inbox(Truth)
+        self.subs = [
+            self.session.declare_subscriber(self.keys.cmd("r0"), self.cmds),
+            self.session.declare_subscriber(self.keys.arbiter_status("r0"), self.status),
+            self.session.declare_subscriber(self.keys.truth("r0"), self.truth),
+        ]
+
+    def ctl(self, *args: str, check: bool = True) -> subprocess.CompletedProcess:
+        out = subprocess.run(
+            [sys.executable, "-m", "brooks", *args, *self.bus.to_args()],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+        if check:
+            assert out.returncode == 0, out.stderr + out.stdout
+        return out
+
+    def table(self) -> dict[str, list[str]]:
+        rows = self.ctl("ps").stdout.strip().splitlines()[1:]
+        return {r.split()[0]: r.split() for r in rows}
+
+    def close(self):
+        for s in self.subs:
+            s.undeclare()
+        self.session.close()
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(30)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+        self.log.close()
+
+
+@pytest.fixture
+def stack(tmp_path):
+    s = Stack(tmp_path, "--mode", "lockstep", "--seed", "3")
+    yield s
+    s.close()
+
+
+def cmd_ticks(stack: Stack, collected: list[int]) -> list[int]:
+    collected += [m.tick for _, m in stack.cmds.drain()]
+    return collected
+
+
+def assert_contiguous(ticks: list[int]):
+    ticks = sorted(set(ticks))
+    assert ticks, "no commands at all"
+    gaps = [(a, b) for a, b in zip(ticks, ticks[1:], strict=False) if b != a + 1]
+    assert not gaps, f"ticks without a command: {gaps[:5]}"
+
+
+def pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
+@pytest.mark.timeout(240)
+def test_live_operations(stack):
+    ticks: list[int] = []
+    wait_for(lambda: len(cmd_ticks(stack, ticks)) > 30, 90, what="commands flowing")
+    table = stack.table()
+    assert {"sim", "mapper", "avoid", "follow", "wander", "arbiter"} <= set(table)
+    assert all(row[4] == "running" for row in table.values()), table
+    pids = [int(row[3]) for row in table.values()]
+
+    # kill follow: it goes, the others drive on, no tick lacks a command
+    assert "follow stopped" in stack.ctl("kill", "follow").stdout
+    assert stack.table()["follow"][4] == "stopped"
+    mark = len(cmd_ticks(stack, ticks))
+    wait_for(lambda: len(cmd_ticks(stack, ticks)) > mark + 20, 60, what="commands after kill")
+    live = {b.name for _, s in stack.status.drain() for b in s.behaviours if b.alive}
+    assert "follow" not in live and {"avoid", "wander"} <= live
+
+    # start follow again
+    stack.ctl("start", "follow")
+    wait_for(lambda: stack.table()["follow"][4] == "running", 30, what="follow running")
+
+    # swap wander for cruise, make-before-break: on every tick one of them answered
+    stack.status.drain()
+    assert "swapped" in stack.ctl("swap", "wander", "cruise").stdout
+    table = stack.table()
+    assert "cruise" in table and "wander" not in table
+    mark = len(cmd_ticks(stack, ticks))
+    wait_for(lambda: len(cmd_ticks(stack, ticks)) > mark + 20, 60, what="commands after swap")
+    statuses = [s for _, s in stack.status.drain()]
+    answered = [{b.name for b in s.behaviours if b.answered} for s in statuses]
+    assert answered and all(a & {"wander", "cruise"} for a in answered)
+    assert "cruise" in answered[-1]
+
+    # SIGKILL a behaviour: the supervisor restarts it; commands never stop
+    victim = int(stack.table()["avoid"][3])
+    os.kill(victim, signal.SIGKILL)
+    wait_for(lambda: int(stack.table()["avoid"][5]) >= 1, 30, what="avoid restarted")
+    mark = len(cmd_ticks(stack, ticks))
+    wait_for(lambda: len(cmd_ticks(stack, ticks)) > mark + 20, 60, what="commands after SIGKILL")
+    assert_contiguous(ticks)
+
+    # bad requests get a clear error and change nothing
+    out = stack.ctl("kill", "nosuch", check=False)
+    assert out.returncode == 1 and "no service named" in out.stderr
+    out = stack.ctl("swap", "follow", "rm -rf /", check=False)
+    assert out.returncode == 1 and "not a registered behaviour" in out.stderr
+
+    # brooks down: everything exits, no orphans
+    table = stack.table()
+    pids += [int(r[3]) for r in table.values() if r[3] != "-"]
+    stack.ctl("down")
+    assert stack.proc.wait(60) == 0
+    wait_for(lambda: not any(pid_alive(p) for p in pids), 10, what="children gone")
+
+
+@pytest.mark.timeout(180)
+def test_killing_the_arbiter_stops_the_robot(stack):
+    ticks: list[int] = []
+    wait_for(lambda: len(cmd_ticks(stack, ticks)) > 30, 90, what="commands flowing")
+    # the robot is moving before the kill
+    wait_for(lambda: any(abs(m.v) > 0.01 for _, m in stack.truth.drain()), 60, what="motion")
+    stack.ctl("kill", "arbiter")
+    last_cmd = max(cmd_ticks(stack, ticks))
+    # watchdog 0.5 s (5 ticks) + ramp at 0.6 m/s^2 from <= 0.75 m/s (13 ticks): stopped by then
+    truth: dict[int, Truth] = {}
+
+    def stopped_long_enough():
+        truth.update({m.tick: m for _, m in stack.truth.drain()})
+        return max(truth, default=0) > last_cmd + 40
+
+    wait_for(stopped_long_enough, 60, what="ticks after the kill")
+    late = [t for k, t in truth.items() if k > last_cmd + 20]
+    assert late and all(abs(t.v) < 1e-6 and abs(t.w) < 1e-6 for t in late)
+
+
+@pytest.mark.timeout(120)
+def test_sigint_stops_everything(tmp_path):
+    s = Stack(tmp_path, "--mode", "realtime")
+    try:
+        wait_for(lambda: len(s.cmds.drain()) > 0, 90, what="commands flowing")
+        pids = [int(r[3]) for r in s.table().values() if r[3] != "-"]
+        assert len(pids) == 6
+        s.proc.send_signal(signal.SIGINT)
+        assert s.proc.wait(60) == 0
+        wait_for(lambda: not any(pid_alive(p) for p in pids), 10, what="children gone")
+    finally:
+        s.close()
+
+
+def test_bad_arguments_exit_2(tmp_path):
+    for args in (
+        ["up", "--robots", "0"],
+        ["up", "--map", "/nonexistent.map"],
+        ["up", "--behaviours", "avoid,nosuch"],
+        ["up", "--start", "1,2"],
+        ["run", "--ticks", "0"],
+        ["run", str(tmp_path / "missing.toml")],
+    ):
+        out = subprocess.run(
+            [sys.executable, "-m", "brooks", *args], capture_output=True, text=True, timeout=60
+        )
+        assert out.returncode == 2, (args, out.stderr)
+        assert "error" in out.stderr
