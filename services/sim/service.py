@@ -1,0 +1,335 @@
+"""The simulator service: runs a ``Simulator`` on the bus (docs/protocol.md, docs/simulator.md).
+
+Per tick and robot it publishes ``odom``, ``sonar`` and ``truth``, then one ``clock``. It serves
+``<ns>/<robot>/info``, ``<ns>/world`` and ``<ns>/sim/control``, takes commands from
+``<ns>/<robot>/cmd`` through an Inbox, and holds ``<ns>/alive/sim``. Real time paces ticks to
+absolute wall-clock deadlines of ``dt / speed`` s and applies the newest command; lock-step starts
+paused and steps when every robot with a live controller has answered the tick, or on timeout.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import signal
+import threading
+import time
+from dataclasses import dataclass
+
+from brooks import bus as busmod
+from brooks.codec import DecodeError, decode, encode
+from brooks.logs import setup_logging
+from brooks.mapfile import MapError, load_map
+from brooks.messages import Clock, Command, Reply, SimControl
+from brooks.robots import MODELS
+from services.sim.simulator import SimConfig, Simulator
+from services.sim.sonar import SonarParams
+
+log = logging.getLogger("brooks.sim")
+
+POLL = 0.005
+"""s: longest wait between looks at the control queue and the stop event."""
+
+
+@dataclass
+class SimOptions:
+    """The service's settings; the CLI flags map one to one (docs/simulator.md)."""
+
+    map: str = "arena"
+    model: str = "peoplebot"
+    robots: int = 1
+    seed: int = 0
+    mode: str = "realtime"  # or "lockstep"
+    speed: float = 1.0  # real-time factor
+    dt: float = 0.1  # s
+    substeps: int = 10
+    lockstep_timeout: float = 2.0  # s wall
+    watchdog: float = 0.5  # s sim time
+    sonar: str = "cone"  # or "ray"
+    odom_error: float | None = None  # fraction; None: the model's
+    start: tuple[float, float, float] | None = None  # r0 pose, m m rad
+    ticks: int = 0  # stop after this many ticks; 0: run until stopped
+
+    def sim_config(self) -> SimConfig:
+        return SimConfig(model=self.model, robots=self.robots, seed=self.seed, dt=self.dt,
+                         substeps=self.substeps, watchdog=self.watchdog,
+                         odom_error=self.odom_error, start=self.start,
+                         sonar=SonarParams(mode=self.sonar))
+
+
+class SimService:
+    """The bus side of one simulator run: publishers, command intake, control requests."""
+
+    def __init__(self, session, keys, sim: Simulator, options: SimOptions):
+        self.session, self.keys, self.sim, self.options = session, keys, sim, options
+        self.lockstep = options.mode == "lockstep"
+        self.paused = self.lockstep
+        self.need_publish = True
+        self.pending: dict[str, Command] = {}
+        self.mismatched = 0  # commands whose robot field differs from their key
+        self.ignored = 0  # commands for robots that do not exist
+        self.pubs = {r: tuple(busmod.publisher(session, k(r))
+                              for k in (keys.odom, keys.sonar, keys.truth)) for r in sim.names}
+        self.clock_pub = busmod.publisher(session, keys.clock())
+        self.inbox = busmod.Inbox(Command, name="sim.cmd")
+        self.cmd_sub = session.declare_subscriber(f"{keys.ns}/*/cmd", self.inbox)
+        self.control = session.declare_queryable(keys.sim_control())
+        self.info = [busmod.serve(session, keys.robot_info(r), self._info_handler(r),
+                                  name=f"info {r}") for r in sim.names]
+        world = sim.world_info(options.mode)
+        self.world = busmod.serve(session, keys.world(), lambda _req: world, name="world")
+        self.controllers = {r: busmod.Liveliness(session, keys.alive_controllers(r))
+                            for r in sim.names} if self.lockstep else {}
+
+    def _info_handler(self, robot: str):
+        info = self.sim.robot_info(robot)
+        return lambda _req: info
+
+    # --- publishing --------------------------------------------------------------------------
+    def publish(self) -> None:
+        """This tick's odom, sonar, truth for every robot, then the clock."""
+        sim = self.sim
+        for r, (p_odom, p_sonar, p_truth) in self.pubs.items():
+            busmod.put(p_odom, sim.odom(r))
+            busmod.put(p_sonar, sim.sonar(r))
+            busmod.put(p_truth, sim.truth(r))
+        self.publish_clock()
+
+    def publish_clock(self) -> None:
+        speed = 0.0 if self.lockstep else self.options.speed
+        busmod.put(self.clock_pub, Clock(tick=self.sim.tick, t=self.sim.t,
+                                         mode=self.options.mode, speed=speed, paused=self.paused))
+
+    # --- commands ----------------------------------------------------------------------------
+    def take(self, item) -> None:
+        """File one ``(key, Command)`` from the inbox: newest per robot (lock-step: this tick's)."""
+        key, cmd = item
+        robot = key.rsplit("/", 2)[-2]
+        if robot not in self.sim.robots:
+            self.ignored += 1
+            return
+        if cmd.robot != robot:
+            self.mismatched += 1
+            if self.mismatched <= 10:
+                log.warning("command on %s names robot %r: rejected", key, cmd.robot)
+            return
+        if self.lockstep and cmd.tick != self.sim.tick:
+            return  # late (or early) answer: lock-step only takes this tick's command
+        self.pending[robot] = cmd
+
+    def answered(self) -> bool:
+        """Lock-step: has every robot with a live controller sent this tick's command?"""
+        return all(r in self.pending for r, live in self.controllers.items() if live.names)
+
+    @property
+    def rejected(self) -> int:
+        return self.inbox.rejected + self.mismatched + self.sim.rejected
+
+    # --- control -----------------------------------------------------------------------------
+    def serve_control(self) -> None:
+        """Answer every queued control request (runs on the service thread, not Zenoh's)."""
+        while (query := self.control.try_recv()) is not None:
+            try:
+                payload = query.payload.to_bytes() if query.payload is not None else b""
+                reply = self.handle(decode(payload, SimControl))
+            except DecodeError as exc:
+                reply = Reply(ok=False, message=f"bad request: {exc}")
+            except Exception as exc:  # a bad request must never kill the simulator
+                log.exception("control request failed")
+                reply = Reply(ok=False, message=f"error: {exc}")
+            query.reply(query.key_expr, encode(reply))
+            query.drop()
+
+    def handle(self, req: SimControl) -> Reply:
+        """pause, resume, reset, teleport or status."""
+        if req.op == "pause":
+            self.paused = True
+            self.publish_clock()
+        elif req.op == "resume":
+            self.paused = False
+            self.publish_clock()
+        elif req.op == "reset":
+            self.sim.reset()
+            self.pending.clear()
+            self.need_publish = True
+        elif req.op == "teleport":
+            if req.robot not in self.sim.robots:
+                return Reply(ok=False, message=f"unknown robot {req.robot!r}")
+            self.sim.teleport(req.robot, req.x, req.y, req.theta)
+        elif req.op != "status":
+            return Reply(ok=False, message=f"unknown op {req.op!r}")
+        return Reply(ok=True, message=self.status())
+
+    def status(self) -> str:
+        return (f"tick={self.sim.tick} t={self.sim.t:.3f} mode={self.options.mode} "
+                f"paused={self.paused} robots={len(self.sim.names)} rejected={self.rejected} "
+                f"ignored={self.ignored}")
+
+    def close(self) -> None:
+        for live in self.controllers.values():
+            live.undeclare()
+
+
+def main(bus: busmod.BusConfig, options: SimOptions, stop: threading.Event | None = None) -> int:
+    """Run the simulator until ``stop`` is set or ``options.ticks`` ticks have passed."""
+    stop = stop or threading.Event()
+    sim = Simulator(load_map(options.map), options.sim_config())
+    with busmod.open_session(bus) as session:
+        token = session.liveliness().declare_token(bus.keys.alive("sim"))
+        svc = SimService(session, bus.keys, sim, options)
+        log.info("sim: map %s, %d x %s, %s, seed %d", sim.world.name, len(sim.names),
+                 options.model, options.mode, options.seed)
+        try:
+            (_run_lockstep if svc.lockstep else _run_realtime)(svc, stop)
+        finally:
+            log.info("sim: stopped at tick %d; rejected commands %d (undecodable %d, wrong "
+                     "robot %d), ignored (unknown robot) %d", sim.tick, svc.rejected,
+                     svc.inbox.rejected, svc.mismatched, svc.ignored)
+            svc.close()
+            token.undeclare()
+    return 0
+
+
+def _done(svc: SimService) -> bool:
+    return svc.options.ticks > 0 and svc.sim.tick >= svc.options.ticks
+
+
+def _run_realtime(svc: SimService, stop: threading.Event) -> None:
+    """Ticks on absolute deadlines ``dt / speed`` apart; the newest command wins."""
+    period = svc.options.dt / svc.options.speed
+    deadline = time.monotonic()
+    while not stop.is_set():
+        svc.serve_control()
+        if svc.need_publish:
+            svc.publish()
+            svc.need_publish = False
+            deadline = time.monotonic() + period
+        if _done(svc):
+            return
+        if svc.paused:
+            stop.wait(POLL)
+            deadline = time.monotonic() + period
+            continue
+        now = time.monotonic()
+        if now < deadline:
+            stop.wait(min(POLL, deadline - now))
+            continue
+        for item in svc.inbox.drain():
+            svc.take(item)
+        svc.sim.step(svc.pending)
+        svc.pending.clear()
+        svc.need_publish = True
+        deadline += period
+        if time.monotonic() - deadline > period:  # fell behind: do not burst to catch up
+            deadline = time.monotonic()
+
+
+def _run_lockstep(svc: SimService, stop: threading.Event) -> None:
+    """Paused until resume; then per tick wait for every live controller's answer or timeout."""
+    timeout = svc.options.lockstep_timeout
+    waited_since = 0.0
+    while not stop.is_set():
+        svc.serve_control()
+        if svc.paused:
+            stop.wait(POLL)
+            continue
+        if svc.need_publish:
+            if _done(svc):
+                svc.publish()
+                return
+            svc.pending.clear()
+            svc.publish()
+            svc.need_publish = False
+            waited_since = time.monotonic()
+        for item in svc.inbox.drain():
+            svc.take(item)
+        if svc.answered() or time.monotonic() - waited_since > timeout:
+            if not svc.answered():
+                log.debug("tick %d: lock-step timeout", svc.sim.tick)
+            svc.sim.step(svc.pending)
+            svc.pending.clear()
+            svc.need_publish = True
+            continue
+        item = svc.inbox.get(timeout=POLL)
+        if item is not None:
+            svc.take(item)
+
+
+def _start(text: str) -> tuple[float, float, float]:
+    parts = text.split(",")
+    try:
+        values = tuple(float(p) for p in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected X,Y,THETA numbers") from None
+    if len(values) != 3 or not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected X,Y,THETA (m, m, rad)")
+    return values
+
+
+def _positive(kind):
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+        if not (value > 0 and math.isfinite(value)):
+            raise argparse.ArgumentTypeError(f"{text!r} must be > 0")
+        return value
+    return parse
+
+
+def _fraction(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not 0.0 <= value < 1.0:
+        raise argparse.ArgumentTypeError(f"{text!r} must be in [0, 1)")
+    return value
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="brooks sim", description=__doc__.split("\n")[0])
+    d = SimOptions()
+    p.add_argument("--map", default=d.map, help="built-in arena, octagon, square or a .map path")
+    p.add_argument("--model", choices=sorted(MODELS), default=d.model)
+    p.add_argument("--robots", type=_positive(int), default=d.robots)
+    p.add_argument("--seed", type=int, default=d.seed)
+    p.add_argument("--mode", choices=["realtime", "lockstep"], default=d.mode)
+    p.add_argument("--speed", type=_positive(float), default=d.speed, help="real-time factor")
+    p.add_argument("--dt", type=_positive(float), default=d.dt, help="control period, s")
+    p.add_argument("--substeps", type=_positive(int), default=d.substeps)
+    p.add_argument("--lockstep-timeout", type=_positive(float), default=d.lockstep_timeout,
+                   help="s (wall) to wait for controllers each tick")
+    p.add_argument("--watchdog", type=_positive(float), default=d.watchdog,
+                   help="s (sim) after which a command is stale and the robot stops")
+    p.add_argument("--sonar", choices=["cone", "ray"], default=d.sonar)
+    p.add_argument("--odom-error", type=_fraction, default=None,
+                   help="uniform +- fraction of each tick's distance and turn (default: model's)")
+    p.add_argument("--start", type=_start, default=None, metavar="X,Y,THETA",
+                   help="r0's start pose, m, m, rad (default: the map's RobotHome)")
+    p.add_argument("--ticks", type=int, default=0, help="stop after N ticks (0: forever)")
+    p.add_argument("--log-level", default="INFO")
+    busmod.add_bus_args(p)
+    return p
+
+
+def cli(argv: list[str]) -> int:
+    p = parser()
+    args = p.parse_args(argv)
+    bus = busmod.bus_from_args(args, p)
+    if args.ticks < 0:
+        p.error("--ticks must be >= 0")
+    options = SimOptions(**{k: v for k, v in vars(args).items() if k in SimOptions.__annotations__})
+    try:
+        Simulator(load_map(options.map), options.sim_config())
+    except MapError as exc:
+        p.error(str(exc))
+    except ValueError as exc:
+        p.error(str(exc))
+    setup_logging(args.log_level)
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    return main(bus, options, stop)

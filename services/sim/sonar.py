@@ -1,0 +1,183 @@
+"""Vectorised sonar: rays from every transducer of every robot against walls, points and robots.
+
+Cone model (default): each transducer casts ``rays`` rays spread evenly across a ``cone`` wide
+beam and reports the nearest echo among them, so it sees the nearest object anywhere in the cone
+(Moravec and Elfes, 1985). A ray whose nearest surface is a wall or a robot met beyond
+``max_incidence`` from the surface normal returns nothing (specular reflection: the sound goes
+elsewhere); DATA points are clutter and reflect diffusely. Readings get Gaussian noise of
+``sigma`` m. Ray model (MobileSim): one ray on the axis, no dropouts, uniform +-``ray_noise`` m.
+Ranges are from the transducer face; no echo within ``max_range`` reads ``max_range``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+CHUNK = 400_000
+"""Largest rays x obstacles block evaluated at once (bounds memory to tens of MB)."""
+
+
+@dataclass(frozen=True)
+class SonarParams:
+    """Every sonar parameter, SI; see docs/simulator.md for the choice of each default."""
+
+    mode: str = "cone"  # "cone" or "ray"
+    cone: float = math.radians(30.0)  # rad, full beam width
+    rays: int = 5  # rays across the cone
+    max_incidence: float = math.radians(60.0)  # rad from the normal; beyond it: no echo
+    sigma: float = 0.01  # m, Gaussian range noise (cone model)
+    ray_noise: float = 0.0005  # m, uniform +- range noise (ray model, MobileSim)
+    max_range: float = 5.0  # m from the transducer face
+
+    def __post_init__(self):
+        if self.mode not in ("cone", "ray"):
+            raise ValueError(f"sonar mode {self.mode!r}: use cone or ray")
+        if self.rays < 1 or self.max_range <= 0 or self.sigma < 0 or self.ray_noise < 0:
+            raise ValueError("sonar: rays >= 1, max_range > 0, noise >= 0")
+
+    def offsets(self) -> np.ndarray:
+        """Ray angles relative to the transducer axis, rad."""
+        if self.mode == "ray" or self.rays == 1:
+            return np.zeros(1)
+        return np.linspace(-self.cone / 2.0, self.cone / 2.0, self.rays)
+
+
+def cast_segments(o: np.ndarray, d: np.ndarray, seg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Nearest hit of rays (origins ``o``, unit directions ``d``, (R, 2)) on segments (S, 4).
+
+    Returns (range m, cos of incidence), inf range where nothing is hit.
+    """
+    r = len(o)
+    best_t = np.full(r, np.inf)
+    best_c = np.ones(r)
+    if len(seg) == 0 or r == 0:
+        return best_t, best_c
+    px, py = seg[:, 0], seg[:, 1]
+    ex, ey = seg[:, 2] - px, seg[:, 3] - py
+    elen = np.hypot(ex, ey)
+    step = max(1, CHUNK // len(seg))
+    for i in range(0, r, step):
+        ox, oy = o[i:i + step, 0:1], o[i:i + step, 1:2]
+        dx, dy = d[i:i + step, 0:1], d[i:i + step, 1:2]
+        denom = dx * ey - dy * ex
+        wx, wy = px - ox, py - oy
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (wx * ey - wy * ex) / denom
+            u = (wx * dy - wy * dx) / denom
+        t = np.where((np.abs(denom) > 1e-12) & (t > 0.0) & (u >= 0.0) & (u <= 1.0), t, np.inf)
+        k = np.argmin(t, axis=1)
+        rows = np.arange(len(k))
+        best_t[i:i + step] = t[rows, k]
+        best_c[i:i + step] = np.abs(denom[rows, k]) / elen[k]
+    return best_t, best_c
+
+
+def cast_circles(o: np.ndarray, d: np.ndarray, ray_owner: np.ndarray, centres: np.ndarray,
+                 radii: np.ndarray, owner: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Nearest hit of rays on circles (C, 2) of ``radii``; a ray ignores its own robot's circle.
+
+    Rays starting inside a circle ignore it. Returns (range m, cos of incidence, circle index).
+    """
+    r = len(o)
+    best_t = np.full(r, np.inf)
+    best_c = np.ones(r)
+    best_k = np.zeros(r, dtype=int)
+    if len(centres) == 0 or r == 0:
+        return best_t, best_c, best_k
+    cx, cy, r2 = centres[:, 0], centres[:, 1], radii * radii
+    step = max(1, CHUNK // len(centres))
+    for i in range(0, r, step):
+        fx, fy = o[i:i + step, 0:1] - cx, o[i:i + step, 1:2] - cy
+        dx, dy = d[i:i + step, 0:1], d[i:i + step, 1:2]
+        b = fx * dx + fy * dy
+        c = fx * fx + fy * fy - r2
+        disc = b * b - c
+        sq = np.sqrt(np.maximum(disc, 0.0))
+        t = -b - sq
+        ok = (disc >= 0.0) & (c > 0.0) & (t > 0.0) & (owner != ray_owner[i:i + step, None])
+        t = np.where(ok, t, np.inf)
+        k = np.argmin(t, axis=1)
+        rows = np.arange(len(k))
+        best_t[i:i + step] = t[rows, k]
+        best_c[i:i + step] = sq[rows, k] / radii[k]
+        best_k[i:i + step] = k
+    return best_t, best_c, best_k
+
+
+class SonarModel:
+    """A ring of transducers (T, 3: x m, y m, heading rad in the robot frame) and its params.
+
+    The per-ray layout (T*K rays, K per transducer) is computed once.
+    """
+
+    def __init__(self, ring, params: SonarParams):
+        self.params = params
+        ring = np.asarray(ring, dtype=float).reshape(-1, 3)
+        self.count = len(ring)
+        offsets = params.offsets()
+        self.k = len(offsets)
+        self._rx = np.repeat(ring[:, 0], self.k)
+        self._ry = np.repeat(ring[:, 1], self.k)
+        self._ang = (ring[:, 2:3] + offsets[None, :]).ravel()
+        self._cos_max = math.cos(params.max_incidence)
+
+    def rays(self, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Ray origins and unit directions, (N*T*K, 2) each, for robots at ``poses`` (N, 3)."""
+        x, y, th = poses[:, 0:1], poses[:, 1:2], poses[:, 2:3]
+        c, s = np.cos(th), np.sin(th)
+        o = np.empty((len(poses) * len(self._ang), 2))
+        o[:, 0] = (x + c * self._rx - s * self._ry).ravel()
+        o[:, 1] = (y + s * self._rx + c * self._ry).ravel()
+        ang = (th + self._ang).ravel()
+        d = np.empty_like(o)
+        d[:, 0] = np.cos(ang)
+        d[:, 1] = np.sin(ang)
+        return o, d
+
+    def ranges(self, poses: np.ndarray, radii: np.ndarray, segments: np.ndarray,
+               points: np.ndarray, point_radius: float, rng: np.random.Generator) -> np.ndarray:
+        """Ranges (N, T), m from each transducer face, for robots at ``poses`` with ``radii``.
+
+        Obstacles: wall ``segments`` (S, 4), DATA ``points`` (P, 2), the other robots' bodies.
+        """
+        params = self.params
+        n, nt, k = len(poses), self.count, self.k
+        o, d = self.rays(poses)
+        best, cos_inc = cast_segments(o, d, segments)
+        specular = None
+        if n > 1 or len(points):
+            centres, rad, owner = poses[:, :2], radii, np.arange(n)
+            if len(points):
+                near = _points_near(points, poses[:, :2], params.max_range + 1.0)
+                centres = np.concatenate([centres, near])
+                rad = np.concatenate([rad, np.full(len(near), point_radius)])
+                owner = np.concatenate([owner, np.full(len(near), -1)])
+            ray_owner = np.repeat(np.arange(n), nt * k)
+            t_c, c_c, k_c = cast_circles(o, d, ray_owner, centres, rad, owner)
+            closer = t_c < best
+            best = np.where(closer, t_c, best)
+            cos_inc = np.where(closer, c_c, cos_inc)
+            specular = ~(closer & (owner[k_c] < 0))  # DATA points reflect diffusely
+        if params.mode == "cone":
+            lost = cos_inc < self._cos_max
+            if specular is not None:
+                lost &= specular
+            best[lost] = np.inf
+        best = best.reshape(n, nt, k).min(axis=2)
+        echo = best <= params.max_range
+        if params.mode == "cone":
+            noise = rng.normal(0.0, params.sigma, best.shape)
+        else:
+            noise = rng.uniform(-params.ray_noise, params.ray_noise, best.shape)
+        out = np.where(echo, best + noise, params.max_range)
+        return np.clip(out, 0.0, params.max_range)
+
+
+def _points_near(points: np.ndarray, centres: np.ndarray, reach: float) -> np.ndarray:
+    """The points within ``reach`` m of any robot centre (cheap culling for big maps)."""
+    lo, hi = centres.min(axis=0) - reach, centres.max(axis=0) + reach
+    inside = np.all((points >= lo) & (points <= hi), axis=1)
+    return points[inside]

@@ -1,0 +1,96 @@
+"""The static world: a map's wall segments and DATA points as geometry (numpy) and as pymunk shapes.
+
+Walls are the map's LINES (zero-length lines are dropped); each DATA point becomes a small static
+circle of ``point_radius`` m, so scanned clutter is something a robot can hit and a sonar can see.
+The numpy arrays serve the sonar and clearance maths; the pymunk shapes serve collisions.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pymunk
+
+from brooks.mapfile import MapData
+
+WALL = 1
+"""pymunk collision type of every static obstacle (walls and points)."""
+
+POINT_RADIUS = 0.025
+"""m: radius of the static circle that stands for one DATA point."""
+
+
+def point_segment_distance(xy: np.ndarray, seg: np.ndarray) -> np.ndarray:
+    """Distances (N, S) from points ``xy`` (N, 2) to segments ``seg`` (S, 4), m."""
+    px, py = seg[:, 0], seg[:, 1]
+    ex, ey = seg[:, 2] - px, seg[:, 3] - py
+    ee = ex * ex + ey * ey
+    inv = np.where(ee > 0, 1.0 / np.where(ee > 0, ee, 1.0), 0.0)
+    dx, dy = xy[:, 0:1] - px, xy[:, 1:2] - py
+    u = np.clip((dx * ex + dy * ey) * inv, 0.0, 1.0)
+    cx, cy = dx - u * ex, dy - u * ey
+    return np.sqrt(cx * cx + cy * cy)
+
+
+def segments_cross(a: np.ndarray, b: np.ndarray, seg: np.ndarray) -> bool:
+    """True when the segment a-b (two (2,) points) crosses or touches any of ``seg`` (S, 4)."""
+    if len(seg) == 0:
+        return False
+    p, q = seg[:, 0:2], seg[:, 2:4]
+    d = b - a
+    e = q - p
+    denom = d[0] * e[:, 1] - d[1] * e[:, 0]
+    ap = p - a
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (ap[:, 0] * e[:, 1] - ap[:, 1] * e[:, 0]) / denom
+        u = (ap[:, 0] * d[1] - ap[:, 1] * d[0]) / denom
+    hit = (denom != 0) & (t >= 0) & (t <= 1) & (u >= 0) & (u <= 1)
+    return bool(hit.any())
+
+
+class World:
+    """Static geometry of one map: ``segments`` (S, 4) m and ``points`` (P, 2) m."""
+
+    def __init__(self, data: MapData, point_radius: float = POINT_RADIUS):
+        self.name = data.name
+        self.data = data
+        seg = np.array(data.lines, dtype=float).reshape(-1, 4)
+        length = np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1])
+        self.segments = seg[length > 1e-6]
+        self.points = np.array(data.points, dtype=float).reshape(-1, 2)
+        self.point_radius = float(point_radius)
+        (x0, y0), (x1, y1) = data.bounds()
+        self.bounds = (x0, y0, x1, y1)
+
+    def add_to(self, space: pymunk.Space) -> None:
+        """Add every wall and point as a static pymunk shape of collision type ``WALL``."""
+        body = space.static_body
+        shapes = []
+        for x1, y1, x2, y2 in self.segments:
+            shapes.append(pymunk.Segment(body, (x1, y1), (x2, y2), 0.0))
+        for x, y in self.points:
+            shapes.append(pymunk.Circle(body, self.point_radius, (x, y)))
+        for s in shapes:
+            s.collision_type = WALL
+            s.friction = 0.0
+            s.elasticity = 0.0
+        space.add(*shapes)
+
+    def distance(self, xy: np.ndarray) -> np.ndarray:
+        """Distance (N,) from each point of ``xy`` (N, 2) to the nearest static obstacle, m."""
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        best = np.full(len(xy), np.inf)
+        if len(self.segments):
+            best = np.minimum(best, point_segment_distance(xy, self.segments).min(axis=1))
+        if len(self.points):
+            for i in range(0, len(xy), 64):  # chunked: maps can hold tens of thousands of points
+                d = xy[i:i + 64, None, :] - self.points[None, :, :]
+                dist = np.sqrt(np.einsum("npk,npk->np", d, d)).min(axis=1) - self.point_radius
+                best[i:i + 64] = np.minimum(best[i:i + 64], dist)
+        return best
+
+    def flat_walls(self) -> list[float]:
+        """Walls as ``[x1, y1, x2, y2, ...]`` m (for WorldInfo)."""
+        return [float(v) for v in self.segments.ravel()]
+
+    def flat_points(self) -> list[float]:
+        return [float(v) for v in self.points.ravel()]
