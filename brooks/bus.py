@@ -245,9 +245,20 @@ def serve(
             result = Reply(ok=False, message=f"error: {exc}")
         query.reply(query.key_expr, encode(result))
 
-    q = session.declare_queryable(key, on_query)
-    q.stats = stats
-    return q
+    return Served(session.declare_queryable(key, on_query), stats)
+
+
+class Served:
+    """A declared queryable plus its ``stats`` (zenoh's Queryable takes no new attributes)."""
+
+    def __init__(self, queryable, stats: dict):
+        self.queryable, self.stats = queryable, stats
+
+    def undeclare(self) -> None:
+        self.queryable.undeclare()
+
+    def __getattr__(self, name):
+        return getattr(self.queryable, name)
 
 
 def alive_names(session: zenoh.Session, key: str, timeout: float = 1.0) -> set[str]:
