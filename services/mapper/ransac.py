@@ -110,6 +110,10 @@ def _lines_through(p: np.ndarray, q: np.ndarray):
     return nrm, (nrm * p).sum(axis=1)
 
 
+TRIM_WINDOW = 4
+"""Points in the sliding window that decides whether a line's end is dense enough to keep."""
+
+
 class LineMap:
     """All points seen so far and the wall lines extracted from them (see the module doc)."""
 
@@ -259,29 +263,36 @@ class LineMap:
         idx, t = idx[order], t[order]
         breaks = np.flatnonzero(np.diff(t) > self.gap) + 1
         span = pool.max(axis=0) - pool.min(axis=0)
-        background = len(pool) / max(float(span[0] * span[1]), 1.0) * 2 * self.tol  # per m
+        area = max(float(span[0]), 1.0) * max(float(span[1]), 1.0)  # m^2
+        background = len(pool) / area * 2 * self.tol  # points per m of band
         density = max(self.min_density, self.contrast * background)
         taken = np.zeros(len(pool), dtype=bool)
         lines = []
         for piece, tp in zip(np.split(idx, breaks), np.split(t, breaks), strict=True):
-            piece = self._trim(piece, tp, density)
-            if len(piece) >= self.min_points and len(piece) >= density * self.min_length:
+            keep = self._trim(tp, density)
+            length = float(tp[keep].max() - tp[keep].min()) if len(keep) else 0.0
+            if (
+                len(keep) >= self.min_points
+                and length >= self.min_length
+                and len(keep) >= density * length
+            ):
+                piece = piece[keep]
                 lines.append(Line.from_points(pool[piece]))
                 taken[piece] = True
         self._pool = pool[~taken]
         return lines
 
-    def _trim(self, piece: np.ndarray, t: np.ndarray, density: float) -> np.ndarray:
-        """Drop sparse tails: keep from the first to the last window of ``min_points`` points
-        dense to at least ``density`` per m (``t`` sorted, m); nothing if under ``min_length``."""
-        m = self.min_points
-        if len(piece) < m:
-            return piece[:0]
+    def _trim(self, t: np.ndarray, density: float) -> np.ndarray:
+        """Indices into sorted ``t`` (m) without the sparse tails: from the first to the last
+        window of ``TRIM_WINDOW`` points dense to at least ``density`` per m."""
+        m = TRIM_WINDOW
+        if len(t) < max(m, self.min_points):
+            return np.arange(0)
         span = t[m - 1 :] - t[: len(t) - m + 1]
-        dense = np.flatnonzero(span * density <= m)  # windows with at least density per m
-        if not len(dense) or t[dense[-1] + m - 1] - t[dense[0]] < self.min_length:
-            return piece[:0]
-        return piece[dense[0] : dense[-1] + m]
+        dense = np.flatnonzero(span * density <= m - 1)
+        if not len(dense):
+            return np.arange(0)
+        return np.arange(dense[0], dense[-1] + m)
 
     def _merge_pass(self, changed: list[Line]) -> None:
         """Merge each changed line with any parallel, collinear, overlapping line."""

@@ -1,0 +1,82 @@
+"""The mapper's transport-free core: pairing odom and sonar by tick, poses, batches, lines."""
+
+import math
+
+from brooks.messages import MapLines, MapPoints, Odom, Pose, RobotInfo, Sonar
+from brooks.robots import PEOPLEBOT as M
+from services.mapper.core import PAIR_WINDOW, Mapper, MapperOptions
+
+PER_M = M.ticks_per_rev / (2 * math.pi * M.wheel_radius)
+
+
+def info():
+    return RobotInfo(
+        "r0",
+        M.name,
+        M.radius,
+        M.wheelbase,
+        M.wheel_radius,
+        M.ticks_per_rev,
+        M.max_vel,
+        M.max_rot_vel,
+        [s[0] for s in M.sonar],
+        [s[1] for s in M.sonar],
+        [s[2] for s in M.sonar],
+        5.0,
+        1.0,
+        2.0,
+        0.0,
+    )
+
+
+def odom(tick, metres):
+    t = round(metres * PER_M)
+    return Odom("r0", tick, tick * 0.1, 0.0, 0.0, 0.0, 0.0, 0.0, t, t, False)
+
+
+def sonar(tick, wall_y=1.0):
+    """Transducer 0 faces +y from (0.069, 0.136): an echo from a wall at y = wall_y (robot at y=2
+    facing +x, so the wall is at y = 2 + wall_y)."""
+    ranges = [5.0] * 16
+    ranges[0] = ranges[15] = wall_y - 0.136
+    ranges[1] = (wall_y - 0.119) / math.sin(math.radians(50))
+    return Sonar("r0", tick, tick * 0.1, ranges, 5.0)
+
+
+def test_pose_every_tick_and_points_paired_by_tick():
+    mp = Mapper(info(), MapperOptions(batch=3, every=1, line_every=1))
+    out = mp.on_sonar(sonar(0))  # sonar first: waits for its odometry
+    assert out == []
+    out = mp.on_odom(odom(0, 0.0))
+    assert isinstance(out[0], Pose) and (out[0].x, out[0].y) == (1.0, 2.0)
+    batches = [m for m in out if isinstance(m, MapPoints)]
+    assert len(batches) == 1 and batches[0].seq == 0 and batches[0].tick == 0
+    ys = batches[0].xy[1::2]
+    assert all(abs(y - 3.0) < 1e-9 for y in ys)  # all three hit the wall at y = 3
+    msgs = []
+    for k in range(1, 40):
+        msgs += mp.on_odom(odom(k, 0.05 * k))
+        msgs += mp.on_sonar(sonar(k))
+    poses = [m for m in msgs if isinstance(m, Pose)]
+    assert [p.tick for p in poses] == list(range(1, 40))
+    assert abs(poses[-1].x - (1.0 + 0.05 * 39)) < 1e-5 and abs(poses[-1].y - 2.0) < 1e-9
+    seqs = [m.seq for m in msgs if isinstance(m, MapPoints)]
+    assert seqs == list(range(1, 40))
+    lines = mp.lines_due(39, 3.9)
+    assert isinstance(lines, MapLines) and len(lines.lines) == 4
+    x1, y1, x2, y2 = lines.lines
+    assert abs(y1 - 3.0) < 0.01 and abs(y2 - 3.0) < 0.01 and abs(x2 - x1) > 1.5
+    assert mp.lines_due(40, 4.0) is None  # unchanged since
+    snap = mp.snapshot()
+    assert len(snap.xy) == 2 * 3 * 40 and snap.seq == 39 and snap.lines == lines.lines
+
+
+def test_unpaired_sweeps_are_counted_and_reset_restarts():
+    mp = Mapper(info(), MapperOptions(every=1))
+    for k in range(0, PAIR_WINDOW + 20):
+        mp.on_odom(odom(k, 0.0))
+    mp.on_sonar(sonar(10))  # far too late: its pose has gone
+    mp.on_odom(odom(PAIR_WINDOW + 20, 0.0))
+    assert mp.unpaired == 1
+    mp.on_odom(odom(5, 0.3))  # tick went back: a simulator reset
+    assert mp.resets == 1 and mp.dr.pose == (1.0, 2.0, 0.0)
