@@ -21,9 +21,10 @@ GAP = 0.2
 MAX_VISITS = 200_000
 
 
-def place_robots(world: World, start: tuple[float, float, float], count: int,
-                 radius: float) -> list[tuple[float, float, float]]:
-    """``count`` start poses: ``start`` first, then nearby free ones; ValueError if they do not fit."""
+def place_robots(
+    world: World, start: tuple[float, float, float], count: int, radius: float
+) -> list[tuple[float, float, float]]:
+    """``count`` start poses: ``start`` first, then nearby free ones; ValueError if too many."""
     x0, y0, th = (float(v) for v in start)
     poses = [(x0, y0, th)]
     if count == 1:
@@ -55,6 +56,7 @@ def place_robots(world: World, start: tuple[float, float, float], count: int,
             if len(poses) == count:
                 break
     if len(poses) < count:
-        raise ValueError(f"only {len(poses)} of {count} robots fit in the free space around "
-                         f"({x0:.2f}, {y0:.2f})")
+        raise ValueError(
+            f"only {len(poses)} of {count} robots fit in the free space around ({x0:.2f}, {y0:.2f})"
+        )
     return poses

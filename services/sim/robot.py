@@ -80,8 +80,9 @@ class Odometry:
 class Robot:
     """A robot's body, command state, contact flags and odometry."""
 
-    def __init__(self, name: str, model: RobotModel, pose: tuple[float, float, float],
-                 odom_error: float):
+    def __init__(
+        self, name: str, model: RobotModel, pose: tuple[float, float, float], odom_error: float
+    ):
         self.name = name
         self.model = model
         self.body = pymunk.Body(1.0, math.inf)
@@ -152,7 +153,8 @@ class Robot:
         v = self.v if self.v == tv else ramp(self.v, tv, m.trans_accel, m.trans_decel, h)
         w = self.w if self.w == tw else ramp(self.w, tw, m.rot_accel, m.rot_decel, h)
         if v != self.v or w != 0.0 or self._moved:
-            self.body.velocity = (v * math.cos(a), v * math.sin(a))
+            mid = a + w * h / 2.0  # heading at mid sub-step: the path follows the arc
+            self.body.velocity = (v * math.cos(mid), v * math.sin(mid))
             self._moved = v != 0.0
         if w != self.w or w != 0.0:
             self.body.angular_velocity = w

@@ -52,10 +52,17 @@ class SimOptions:
     ticks: int = 0  # stop after this many ticks; 0: run until stopped
 
     def sim_config(self) -> SimConfig:
-        return SimConfig(model=self.model, robots=self.robots, seed=self.seed, dt=self.dt,
-                         substeps=self.substeps, watchdog=self.watchdog,
-                         odom_error=self.odom_error, start=self.start,
-                         sonar=SonarParams(mode=self.sonar))
+        return SimConfig(
+            model=self.model,
+            robots=self.robots,
+            seed=self.seed,
+            dt=self.dt,
+            substeps=self.substeps,
+            watchdog=self.watchdog,
+            odom_error=self.odom_error,
+            start=self.start,
+            sonar=SonarParams(mode=self.sonar),
+        )
 
 
 class SimService:
@@ -69,18 +76,25 @@ class SimService:
         self.pending: dict[str, Command] = {}
         self.mismatched = 0  # commands whose robot field differs from their key
         self.ignored = 0  # commands for robots that do not exist
-        self.pubs = {r: tuple(busmod.publisher(session, k(r))
-                              for k in (keys.odom, keys.sonar, keys.truth)) for r in sim.names}
+        self.pubs = {
+            r: tuple(busmod.publisher(session, k(r)) for k in (keys.odom, keys.sonar, keys.truth))
+            for r in sim.names
+        }
         self.clock_pub = busmod.publisher(session, keys.clock())
         self.inbox = busmod.Inbox(Command, name="sim.cmd")
         self.cmd_sub = session.declare_subscriber(f"{keys.ns}/*/cmd", self.inbox)
         self.control = session.declare_queryable(keys.sim_control())
-        self.info = [busmod.serve(session, keys.robot_info(r), self._info_handler(r),
-                                  name=f"info {r}") for r in sim.names]
+        self.info = [
+            busmod.serve(session, keys.robot_info(r), self._info_handler(r), name=f"info {r}")
+            for r in sim.names
+        ]
         world = sim.world_info(options.mode)
         self.world = busmod.serve(session, keys.world(), lambda _req: world, name="world")
-        self.controllers = {r: busmod.Liveliness(session, keys.alive_controllers(r))
-                            for r in sim.names} if self.lockstep else {}
+        self.controllers = (
+            {r: busmod.Liveliness(session, keys.alive_controllers(r)) for r in sim.names}
+            if self.lockstep
+            else {}
+        )
 
     def _info_handler(self, robot: str):
         info = self.sim.robot_info(robot)
@@ -98,8 +112,16 @@ class SimService:
 
     def publish_clock(self) -> None:
         speed = 0.0 if self.lockstep else self.options.speed
-        busmod.put(self.clock_pub, Clock(tick=self.sim.tick, t=self.sim.t,
-                                         mode=self.options.mode, speed=speed, paused=self.paused))
+        busmod.put(
+            self.clock_pub,
+            Clock(
+                tick=self.sim.tick,
+                t=self.sim.t,
+                mode=self.options.mode,
+                speed=speed,
+                paused=self.paused,
+            ),
+        )
 
     # --- commands ----------------------------------------------------------------------------
     def take(self, item) -> None:
@@ -162,9 +184,11 @@ class SimService:
         return Reply(ok=True, message=self.status())
 
     def status(self) -> str:
-        return (f"tick={self.sim.tick} t={self.sim.t:.3f} mode={self.options.mode} "
-                f"paused={self.paused} robots={len(self.sim.names)} rejected={self.rejected} "
-                f"ignored={self.ignored}")
+        return (
+            f"tick={self.sim.tick} t={self.sim.t:.3f} mode={self.options.mode} "
+            f"paused={self.paused} robots={len(self.sim.names)} rejected={self.rejected} "
+            f"ignored={self.ignored}"
+        )
 
     def close(self) -> None:
         for live in self.controllers.values():
@@ -178,14 +202,26 @@ def main(bus: busmod.BusConfig, options: SimOptions, stop: threading.Event | Non
     with busmod.open_session(bus) as session:
         token = session.liveliness().declare_token(bus.keys.alive("sim"))
         svc = SimService(session, bus.keys, sim, options)
-        log.info("sim: map %s, %d x %s, %s, seed %d", sim.world.name, len(sim.names),
-                 options.model, options.mode, options.seed)
+        log.info(
+            "sim: map %s, %d x %s, %s, seed %d",
+            sim.world.name,
+            len(sim.names),
+            options.model,
+            options.mode,
+            options.seed,
+        )
         try:
             (_run_lockstep if svc.lockstep else _run_realtime)(svc, stop)
         finally:
-            log.info("sim: stopped at tick %d; rejected commands %d (undecodable %d, wrong "
-                     "robot %d), ignored (unknown robot) %d", sim.tick, svc.rejected,
-                     svc.inbox.rejected, svc.mismatched, svc.ignored)
+            log.info(
+                "sim: stopped at tick %d; rejected commands %d (undecodable %d, wrong "
+                "robot %d), ignored (unknown robot) %d",
+                sim.tick,
+                svc.rejected,
+                svc.inbox.rejected,
+                svc.mismatched,
+                svc.ignored,
+            )
             svc.close()
             token.undeclare()
     return 0
@@ -276,6 +312,7 @@ def _positive(kind):
         if not (value > 0 and math.isfinite(value)):
             raise argparse.ArgumentTypeError(f"{text!r} must be > 0")
         return value
+
     return parse
 
 
@@ -300,15 +337,32 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--speed", type=_positive(float), default=d.speed, help="real-time factor")
     p.add_argument("--dt", type=_positive(float), default=d.dt, help="control period, s")
     p.add_argument("--substeps", type=_positive(int), default=d.substeps)
-    p.add_argument("--lockstep-timeout", type=_positive(float), default=d.lockstep_timeout,
-                   help="s (wall) to wait for controllers each tick")
-    p.add_argument("--watchdog", type=_positive(float), default=d.watchdog,
-                   help="s (sim) after which a command is stale and the robot stops")
+    p.add_argument(
+        "--lockstep-timeout",
+        type=_positive(float),
+        default=d.lockstep_timeout,
+        help="s (wall) to wait for controllers each tick",
+    )
+    p.add_argument(
+        "--watchdog",
+        type=_positive(float),
+        default=d.watchdog,
+        help="s (sim) after which a command is stale and the robot stops",
+    )
     p.add_argument("--sonar", choices=["cone", "ray"], default=d.sonar)
-    p.add_argument("--odom-error", type=_fraction, default=None,
-                   help="uniform +- fraction of each tick's distance and turn (default: model's)")
-    p.add_argument("--start", type=_start, default=None, metavar="X,Y,THETA",
-                   help="r0's start pose, m, m, rad (default: the map's RobotHome)")
+    p.add_argument(
+        "--odom-error",
+        type=_fraction,
+        default=None,
+        help="uniform +- fraction of each tick's distance and turn (default: model's)",
+    )
+    p.add_argument(
+        "--start",
+        type=_start,
+        default=None,
+        metavar="X,Y,THETA",
+        help="r0's start pose, m, m, rad (default: the map's RobotHome)",
+    )
     p.add_argument("--ticks", type=int, default=0, help="stop after N ticks (0: forever)")
     p.add_argument("--log-level", default="INFO")
     busmod.add_bus_args(p)

@@ -70,7 +70,9 @@ class Simulator:
         self.space.iterations = 5
         self.world.add_to(self.space)
         err = self.model.odom_error if cfg.odom_error is None else cfg.odom_error
-        self.robots = {n: Robot(n, self.model, p, err) for n, p in zip(self.names, self.starts)}
+        self.robots = {
+            n: Robot(n, self.model, p, err) for n, p in zip(self.names, self.starts, strict=True)
+        }
         for r in self.robots.values():
             self.space.add(r.body, r.shape)
         self.space.on_collision(ROBOT, WALL, pre_solve=_on_wall)
@@ -96,7 +98,7 @@ class Simulator:
 
     def step(self, commands: dict[str, Command] | list[Command] | None = None) -> None:
         """Apply ``commands`` (newest per robot), advance one control period, then sense."""
-        for cmd in (commands.values() if isinstance(commands, dict) else commands or ()):
+        for cmd in commands.values() if isinstance(commands, dict) else commands or ():
             self.command(cmd)
         cfg = self.config
         h = cfg.dt / cfg.substeps
@@ -106,12 +108,12 @@ class Simulator:
             r.stall = r.collided = False
         stale = [r.stale(self.t, cfg.watchdog) for r in robots]
         for _ in range(cfg.substeps):
-            for r, old in zip(robots, stale):
+            for r, old in zip(robots, stale, strict=True):
                 r.drive(h, old)
             self.space.step(h)
             for r in robots:
                 r.settle()
-        for r, (x0, y0, a0) in zip(robots, before):
+        for r, (x0, y0, a0) in zip(robots, before, strict=True):
             x1, y1, a1 = r.pose
             mid = (a0 + a1) / 2.0
             ds = (x1 - x0) * math.cos(mid) + (y1 - y0) * math.sin(mid)
@@ -139,8 +141,9 @@ class Simulator:
         robots = list(self.robots.values())
         poses = np.array([r.pose for r in robots])
         w = self.world
-        self._ranges = self.sonar_model.ranges(poses, self._radii, w.segments, w.points,
-                                               w.point_radius, self.rng)
+        self._ranges = self.sonar_model.ranges(
+            poses, self._radii, w.segments, w.points, w.point_radius, self.rng
+        )
         clear = w.distance(poses[:, :2]) - self.model.radius
         if len(robots) > 1:
             d = poses[:, None, :2] - poses[None, :, :2]
@@ -155,39 +158,78 @@ class Simulator:
 
     def sonar(self, robot: str) -> Sonar:
         rs = self._ranges[self._index[robot]]
-        return Sonar(robot=robot, tick=self.tick, t=self.t, ranges=[float(v) for v in rs],
-                     max_range=self.config.sonar.max_range)
+        return Sonar(
+            robot=robot,
+            tick=self.tick,
+            t=self.t,
+            ranges=[float(v) for v in rs],
+            max_range=self.config.sonar.max_range,
+        )
 
     def odom(self, robot: str) -> Odom:
         r = self.robots[robot]
         o = r.odom
         left, right = o.ticks
-        return Odom(robot=robot, tick=self.tick, t=self.t, x=o.x, y=o.y, theta=o.theta, v=o.v,
-                    w=o.w, left_ticks=left, right_ticks=right, stall=r.stall)
+        return Odom(
+            robot=robot,
+            tick=self.tick,
+            t=self.t,
+            x=o.x,
+            y=o.y,
+            theta=o.theta,
+            v=o.v,
+            w=o.w,
+            left_ticks=left,
+            right_ticks=right,
+            stall=r.stall,
+        )
 
     def truth(self, robot: str) -> Truth:
         r = self.robots[robot]
         x, y, a = r.pose
-        return Truth(robot=robot, tick=self.tick, t=self.t, x=x, y=y, theta=wrap(a),
-                     v=r.true_v, w=r.true_w,
-                     clearance=float(self._clearance[self._index[robot]]),
-                     collided=r.collided)
+        return Truth(
+            robot=robot,
+            tick=self.tick,
+            t=self.t,
+            x=x,
+            y=y,
+            theta=wrap(a),
+            v=r.true_v,
+            w=r.true_w,
+            clearance=float(self._clearance[self._index[robot]]),
+            collided=r.collided,
+        )
 
     def robot_info(self, robot: str) -> RobotInfo:
         m = self.model
         x, y, a = self.robots[robot].start
-        return RobotInfo(robot=robot, model=m.name, radius=m.radius, wheelbase=m.wheelbase,
-                         wheel_radius=m.wheel_radius, ticks_per_rev=m.ticks_per_rev,
-                         max_vel=m.max_vel, max_rot_vel=m.max_rot_vel,
-                         sonar_x=[s[0] for s in m.sonar], sonar_y=[s[1] for s in m.sonar],
-                         sonar_heading=[s[2] for s in m.sonar],
-                         max_range=self.config.sonar.max_range,
-                         start_x=x, start_y=y, start_theta=wrap(a))
+        return RobotInfo(
+            robot=robot,
+            model=m.name,
+            radius=m.radius,
+            wheelbase=m.wheelbase,
+            wheel_radius=m.wheel_radius,
+            ticks_per_rev=m.ticks_per_rev,
+            max_vel=m.max_vel,
+            max_rot_vel=m.max_rot_vel,
+            sonar_x=[s[0] for s in m.sonar],
+            sonar_y=[s[1] for s in m.sonar],
+            sonar_heading=[s[2] for s in m.sonar],
+            max_range=self.config.sonar.max_range,
+            start_x=x,
+            start_y=y,
+            start_theta=wrap(a),
+        )
 
     def world_info(self, mode: str = "lockstep") -> WorldInfo:
-        return WorldInfo(name=self.world.name, walls=self.world.flat_walls(),
-                         points=self.world.flat_points(), robots=list(self.names),
-                         dt=self.config.dt, mode=mode)
+        return WorldInfo(
+            name=self.world.name,
+            walls=self.world.flat_walls(),
+            points=self.world.flat_points(),
+            robots=list(self.names),
+            dt=self.config.dt,
+            mode=mode,
+        )
 
 
 def _on_wall(arbiter: pymunk.Arbiter, space, data) -> None:

@@ -60,8 +60,8 @@ def cast_segments(o: np.ndarray, d: np.ndarray, seg: np.ndarray) -> tuple[np.nda
     elen = np.hypot(ex, ey)
     step = max(1, CHUNK // len(seg))
     for i in range(0, r, step):
-        ox, oy = o[i:i + step, 0:1], o[i:i + step, 1:2]
-        dx, dy = d[i:i + step, 0:1], d[i:i + step, 1:2]
+        ox, oy = o[i : i + step, 0:1], o[i : i + step, 1:2]
+        dx, dy = d[i : i + step, 0:1], d[i : i + step, 1:2]
         denom = dx * ey - dy * ex
         wx, wy = px - ox, py - oy
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -70,13 +70,19 @@ def cast_segments(o: np.ndarray, d: np.ndarray, seg: np.ndarray) -> tuple[np.nda
         t = np.where((np.abs(denom) > 1e-12) & (t > 0.0) & (u >= 0.0) & (u <= 1.0), t, np.inf)
         k = np.argmin(t, axis=1)
         rows = np.arange(len(k))
-        best_t[i:i + step] = t[rows, k]
-        best_c[i:i + step] = np.abs(denom[rows, k]) / elen[k]
+        best_t[i : i + step] = t[rows, k]
+        best_c[i : i + step] = np.abs(denom[rows, k]) / elen[k]
     return best_t, best_c
 
 
-def cast_circles(o: np.ndarray, d: np.ndarray, ray_owner: np.ndarray, centres: np.ndarray,
-                 radii: np.ndarray, owner: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def cast_circles(
+    o: np.ndarray,
+    d: np.ndarray,
+    ray_owner: np.ndarray,
+    centres: np.ndarray,
+    radii: np.ndarray,
+    owner: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
     """Nearest hit of rays on circles (C, 2) of ``radii``; a ray ignores its own robot's circle.
 
     Rays starting inside a circle ignore it. Returns (range m, cos of incidence, circle index).
@@ -90,20 +96,20 @@ def cast_circles(o: np.ndarray, d: np.ndarray, ray_owner: np.ndarray, centres: n
     cx, cy, r2 = centres[:, 0], centres[:, 1], radii * radii
     step = max(1, CHUNK // len(centres))
     for i in range(0, r, step):
-        fx, fy = o[i:i + step, 0:1] - cx, o[i:i + step, 1:2] - cy
-        dx, dy = d[i:i + step, 0:1], d[i:i + step, 1:2]
+        fx, fy = o[i : i + step, 0:1] - cx, o[i : i + step, 1:2] - cy
+        dx, dy = d[i : i + step, 0:1], d[i : i + step, 1:2]
         b = fx * dx + fy * dy
         c = fx * fx + fy * fy - r2
         disc = b * b - c
         sq = np.sqrt(np.maximum(disc, 0.0))
         t = -b - sq
-        ok = (disc >= 0.0) & (c > 0.0) & (t > 0.0) & (owner != ray_owner[i:i + step, None])
+        ok = (disc >= 0.0) & (c > 0.0) & (t > 0.0) & (owner != ray_owner[i : i + step, None])
         t = np.where(ok, t, np.inf)
         k = np.argmin(t, axis=1)
         rows = np.arange(len(k))
-        best_t[i:i + step] = t[rows, k]
-        best_c[i:i + step] = sq[rows, k] / radii[k]
-        best_k[i:i + step] = k
+        best_t[i : i + step] = t[rows, k]
+        best_c[i : i + step] = sq[rows, k] / radii[k]
+        best_k[i : i + step] = k
     return best_t, best_c, best_k
 
 
@@ -137,8 +143,15 @@ class SonarModel:
         d[:, 1] = np.sin(ang)
         return o, d
 
-    def ranges(self, poses: np.ndarray, radii: np.ndarray, segments: np.ndarray,
-               points: np.ndarray, point_radius: float, rng: np.random.Generator) -> np.ndarray:
+    def ranges(
+        self,
+        poses: np.ndarray,
+        radii: np.ndarray,
+        segments: np.ndarray,
+        points: np.ndarray,
+        point_radius: float,
+        rng: np.random.Generator,
+    ) -> np.ndarray:
         """Ranges (N, T), m from each transducer face, for robots at ``poses`` with ``radii``.
 
         Obstacles: wall ``segments`` (S, 4), DATA ``points`` (P, 2), the other robots' bodies.

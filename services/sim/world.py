@@ -83,9 +83,9 @@ class World:
             best = np.minimum(best, point_segment_distance(xy, self.segments).min(axis=1))
         if len(self.points):
             for i in range(0, len(xy), 64):  # chunked: maps can hold tens of thousands of points
-                d = xy[i:i + 64, None, :] - self.points[None, :, :]
+                d = xy[i : i + 64, None, :] - self.points[None, :, :]
                 dist = np.sqrt(np.einsum("npk,npk->np", d, d)).min(axis=1) - self.point_radius
-                best[i:i + 64] = np.minimum(best[i:i + 64], dist)
+                best[i : i + 64] = np.minimum(best[i : i + 64], dist)
         return best
 
     def flat_walls(self) -> list[float]:
