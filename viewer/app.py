@@ -1,0 +1,163 @@
+"""``brooks viewer``: the viser web dashboard of a running Brooks stack.
+
+Joins at any time: it subscribes to the stack's topics, asks the simulator for the world and the
+mapper for the map so far, then redraws at most ``--rate`` Hz whatever the sim's speed. It only
+listens and asks; it never holds a controller token, so the lock-step simulator never waits on it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import threading
+import time
+from dataclasses import dataclass
+
+import viser
+
+from brooks import bus
+from brooks.logs import setup_logging
+from viewer.actions import Actions
+from viewer.panel import Panel
+from viewer.scene import FOLLOW_HEIGHT, FOV, Scene
+from viewer.state import Feed, StackState
+
+log = logging.getLogger("brooks.viewer")
+
+
+@dataclass
+class ViewerOptions:
+    host: str = "127.0.0.1"
+    port: int = 8080  # 0 = any free port; viser silently moves on from a busy one
+    rate: float = 10.0  # Hz, scene and panel updates sent to browsers
+    follow_rate: float = 5.0  # Hz, camera moves while following a robot
+    point_size: float = 0.03  # m, map point size
+
+
+def place_camera(client: viser.ClientHandle, scene: Scene, follow: tuple | None = None) -> None:
+    """Camera above the scene looking straight down, +y up on screen (up set first)."""
+    if follow is None:
+        x, y, h = scene.camera_target()
+    else:
+        x, y, h = follow[0], follow[1], FOLLOW_HEIGHT
+    cam = client.camera
+    cam.up_direction = (0.0, 1.0, 0.0)
+    cam.fov = FOV
+    cam.position = (x, y - 1e-3, h)
+    cam.look_at = (x, y, 0.0)
+
+
+class Viewer:
+    """The dashboard: viser server, Zenoh feed, scene and panel, driven by ``run``."""
+
+    def __init__(self, session, bus_cfg: bus.BusConfig, options: ViewerOptions):
+        self.options = options
+        self.state = StackState()
+        self.feed = Feed(session, bus_cfg.keys, self.state)
+        self.server = viser.ViserServer(host=options.host, port=options.port, verbose=False)
+        self.server.gui.configure_theme(control_width="large", show_share_button=False)
+        self.scene = Scene(self.server, options.point_size)
+        self.panel = Panel(self.server, self.scene, Actions(session, bus_cfg.keys), self.state)
+        self._framed = False
+        self.server.on_client_connect(lambda c: place_camera(c, self.scene))
+
+    @property
+    def url(self) -> str:
+        return f"http://{self.options.host}:{self.server.get_port()}/"
+
+    def frame_world(self) -> None:
+        """Once the walls are known: point every camera (and new ones) at the whole world."""
+        x, y, h = self.scene.camera_target()
+        cam = self.server.initial_camera
+        cam.up = (0.0, 1.0, 0.0)
+        cam.fov = FOV
+        cam.position = (x, y - 1e-3, h)
+        cam.look_at = (x, y, 0.0)
+        for client in self.server.get_clients().values():
+            place_camera(client, self.scene)
+        self._framed = True
+
+    def run(self, stop: threading.Event) -> None:
+        """Render loop on this thread; the feed runs on its own thread."""
+        feed = threading.Thread(target=self.feed.run, args=(stop,), name="viewer-feed", daemon=True)
+        feed.start()
+        period = 1.0 / max(self.options.rate, 0.1)
+        follow_period = 1.0 / max(self.options.follow_rate, 0.1)
+        next_t, next_follow, version = time.monotonic(), 0.0, -1
+        while not stop.is_set():
+            snap = self.state.snapshot()
+            if snap.version != version:
+                version = snap.version
+                try:
+                    self.scene.update(snap)
+                    self.panel.update(snap)
+                except Exception:  # a drawing bug must not take the dashboard down
+                    log.exception("render failed")
+                if not self._framed and self.scene.walls:
+                    self.frame_world()
+            now = time.monotonic()
+            r = snap.robots.get(self.panel.robot_dd.value)
+            if self.panel.follow and r is not None and r.truth is not None and now >= next_follow:
+                next_follow = now + follow_period
+                for client in self.server.get_clients().values():
+                    place_camera(client, self.scene, (r.truth.x, r.truth.y))
+            next_t += period
+            stop.wait(max(0.0, next_t - time.monotonic()))
+            next_t = max(next_t, time.monotonic() - period)
+        feed.join(2.0)
+
+    def close(self) -> None:
+        self.feed.close()
+        self.server.stop()
+
+
+def main(
+    bus_cfg: bus.BusConfig, options: ViewerOptions, stop: threading.Event | None = None, ready=None
+) -> int:
+    """Serve the dashboard until ``stop`` is set; ``ready(url)`` is called once it listens."""
+    stop = stop or threading.Event()
+    with bus.open_session(bus_cfg) as session:
+        token = session.liveliness().declare_token(bus_cfg.keys.alive("viewer"))
+        viewer = Viewer(session, bus_cfg, options)
+        try:
+            print(f"brooks viewer: {viewer.url}", flush=True)
+            if ready is not None:
+                ready(viewer.url)
+            viewer.run(stop)
+        finally:
+            viewer.close()
+            token.undeclare()
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="brooks viewer", description=__doc__.splitlines()[0])
+    p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
+    p.add_argument("--port", type=int, default=8080, help="HTTP port (0 = any free port)")
+    p.add_argument("--rate", type=float, default=10.0, help="browser updates per second")
+    p.add_argument("--point-size", type=float, default=0.03, help="map point size, m")
+    p.add_argument("--log-level", default="INFO")
+    bus.add_bus_args(p)
+    return p
+
+
+def cli(argv: list[str]) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not 0 <= args.port <= 65535:
+        parser.error("--port must be in 0-65535")
+    if not 0.1 <= args.rate <= 60:
+        parser.error("--rate must be in 0.1-60 Hz")
+    if not 0 < args.point_size <= 1:
+        parser.error("--point-size must be in (0, 1] m")
+    bus_cfg = bus.bus_from_args(args, parser)
+    setup_logging(args.log_level)
+    stop = threading.Event()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: stop.set())
+    return main(
+        bus_cfg,
+        ViewerOptions(host=args.host, port=args.port, rate=args.rate, point_size=args.point_size),
+        stop,
+    )

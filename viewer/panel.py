@@ -1,0 +1,216 @@
+"""The side panel: clock, behaviours and their buttons, live plots, layer toggles, map saving.
+
+``Panel.update(snap)`` runs on the render loop and writes a GUI value only when its text
+changed; the plots are re-sent at most ``PLOT_PERIOD`` s apart. Button callbacks run on viser's
+thread pool and call ``viewer.actions``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import viser
+
+from viewer.actions import Actions, map_file, registered_behaviours, render_png
+from viewer.scene import LAYERS, Scene
+from viewer.state import Snapshot
+
+PLOT_PERIOD = 0.5
+"""s (wall) between plot updates: each sends the whole minute of samples (~10 kB)."""
+
+
+def _yes(flag: bool) -> str:
+    return "yes" if flag else "no"
+
+
+def clock_text(snap: Snapshot) -> str:
+    """The Simulation section's markdown."""
+    c = snap.clock
+    if c is None:
+        return "**sim**: waiting for the simulator"
+    state = "paused" if c.paused else "running"
+    speed = "lock-step" if c.mode == "lockstep" else f"x{c.speed:g}"
+    world = snap.world.name if snap.world is not None else "?"
+    return (
+        f"**t** {c.t:.1f} s · **tick** {c.tick}  \n**mode** {c.mode} ({speed}) · {state} · {world}"
+    )
+
+
+def behaviour_text(r) -> str:
+    """Winner line plus a table of behaviours for one robot's state."""
+    if r is None:
+        return "no robot yet"
+    st = r.status
+    if st is None:
+        return f"**{r.robot}**: waiting for the arbiter"
+    cmd = st.cmd
+    turn = (
+        f"heading {math.degrees(cmd.heading):+.0f}°"
+        if cmd.heading is not None
+        else f"rot {cmd.rot_vel:+.2f} rad/s"
+        if cmd.rot_vel is not None
+        else "no turn"
+    )
+    rows = [
+        f"**winner: {st.winner or 'none'}** · tick {st.tick}  ",
+        f"cmd v {cmd.v:+.3f} m/s, {turn}",
+        "",
+        "| behaviour | prio | state | alive | answered | suppressed |",
+        "|---|---|---|---|---|---|",
+    ]
+    for name, b in sorted(r.behaviours.items(), key=lambda kv: -kv[1]["priority"]):
+        label = f"**{name}**" if name == st.winner else name
+        rows.append(
+            f"| {label} | {b['priority']} | {b['state']} | "
+            f"{'alive' if b['alive'] else 'dead'} | {_yes(b['answered'])} | "
+            f"{_yes(b['suppressed'])} |"
+        )
+    return "\n".join(rows)
+
+
+def plot_arrays(r) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:
+    """((t, follow error), (t, min sonar, clearance)) over the last minute, NaN for gaps."""
+    if r is None or not r.plot:
+        z = np.zeros(1)
+        return (z, z), (z, z, z)
+    a = np.asarray(r.plot, dtype=np.float64)
+    t = a[:, 0]
+    return (t, a[:, 1]), (t, a[:, 2], a[:, 3])
+
+
+class Panel:
+    """Builds the GUI once and keeps it current."""
+
+    def __init__(self, server: viser.ViserServer, scene: Scene, actions: Actions, state):
+        self.server, self.scene, self.actions, self.state = server, scene, actions, state
+        gui = server.gui
+        self._texts: dict[int, str] = {}
+        self.behaviour_rows: dict[str, object] = {}
+        self.follow = False
+        self.robot = ""
+        with gui.add_folder("Simulation"):
+            self.clock_md = gui.add_markdown("**sim**: waiting for the simulator")
+            for op in ("pause", "resume", "reset"):
+                self._button(f"{op} sim", lambda op=op: self.actions.sim(op))
+        with gui.add_folder("Robot"):
+            self.robot_dd = gui.add_dropdown("robot", ("-",), initial_value="-")
+            self.behaviour_md = gui.add_markdown("no robot yet")
+        with gui.add_folder("Behaviours"):
+            self.behaviour_box = gui.add_folder("controls")
+            self.swap_from = gui.add_dropdown("swap", ("-",), initial_value="-")
+            impls = tuple(registered_behaviours()) or ("-",)
+            self.swap_to = gui.add_dropdown("for", impls, initial_value=impls[0])
+            self._button(
+                "swap",
+                lambda: self.actions.behaviour(
+                    "swap", self.swap_from.value, self.swap_to.value, self.robot_dd.value
+                ),
+            )
+        with gui.add_folder("Plots"):
+            (e, n) = plot_arrays(None)
+            self.err_plot = gui.add_uplot(
+                e,
+                ({"label": "t (s)"}, {"label": "follow error (m)", "stroke": "blue"}),
+                title="follow error (m)",
+                aspect=2.0,
+            )
+            self.near_plot = gui.add_uplot(
+                n,
+                (
+                    {"label": "t (s)"},
+                    {"label": "min sonar (m)", "stroke": "red"},
+                    {"label": "clearance (m)", "stroke": "green"},
+                ),
+                title="nearest obstacle (m)",
+                aspect=2.0,
+            )
+        self._plot_sent = -math.inf
+        with gui.add_folder("Layers"):
+            for layer in LAYERS:
+                box = gui.add_checkbox(layer, initial_value=True)
+                box.on_update(
+                    lambda ev, layer=layer: self.scene.set_visible(layer, ev.target.value)
+                )
+            follow = gui.add_checkbox("follow robot", initial_value=False)
+            follow.on_update(lambda ev: setattr(self, "follow", ev.target.value))
+        with gui.add_folder("Map"):
+            save_png = gui.add_button("save map PNG")
+            save_png.on_click(lambda ev: self._download(ev, "png"))
+            save_map = gui.add_button("save map .map")
+            save_map.on_click(lambda ev: self._download(ev, "map"))
+        self.result_md = gui.add_markdown(" ")
+
+    def _button(self, label: str, action) -> viser.GuiButtonHandle:
+        """A button whose ``action() -> str`` result is shown to the user who pressed it."""
+        button = self.server.gui.add_button(label)
+
+        def on_click(event) -> None:
+            text = action()
+            self._set(self.result_md, text)
+            if event.client is not None:
+                event.client.add_notification(label, text, auto_close_seconds=4.0)
+
+        button.on_click(on_click)
+        return button
+
+    def _download(self, event, kind: str) -> None:
+        snap = self.state.snapshot()
+        r = snap.robots.get(self.robot_dd.value)
+        if r is None or event.client is None:
+            return
+        points, lines = r.points[: r.n_points], r.lines
+        name = f"{snap.world.name if snap.world else 'map'}-{r.robot}"
+        if kind == "png":
+            walls = snap.world.walls if snap.world else []
+            event.client.send_file_download(f"{name}.png", render_png(points, lines, walls))
+        else:
+            event.client.send_file_download(f"{name}.map", map_file(name, points, lines))
+
+    def _set(self, handle, text: str) -> None:
+        """Write ``text`` to a markdown handle only when it changed."""
+        if self._texts.get(id(handle)) != text:
+            self._texts[id(handle)] = text
+            handle.content = text
+
+    def update(self, snap: Snapshot) -> None:
+        """Refresh every panel value from ``snap``."""
+        names = tuple(sorted(snap.robots)) or ("-",)
+        if tuple(self.robot_dd.options) != names:
+            self.robot_dd.options = names
+            if self.robot_dd.value not in names:
+                self.robot_dd.value = names[0]
+        r = snap.robots.get(self.robot_dd.value)
+        self._set(self.clock_md, clock_text(snap))
+        self._set(self.behaviour_md, behaviour_text(r))
+        if r is not None:
+            self._behaviour_controls(r)
+        now = time.monotonic()
+        if now - self._plot_sent >= PLOT_PERIOD and r is not None and r.plot:
+            self._plot_sent = now
+            e, n = plot_arrays(r)
+            self.err_plot.data = e
+            self.near_plot.data = n
+
+    def _behaviour_controls(self, r) -> None:
+        """Kill / start / restart buttons for every behaviour seen; the swap dropdown."""
+        for name in sorted(r.behaviours):
+            if name in self.behaviour_rows:
+                continue
+            with self.behaviour_box:
+                row = self.server.gui.add_folder(name)
+                with row:
+                    for op in ("kill", "start", "restart"):
+                        self._button(
+                            f"{op} {name}",
+                            lambda op=op, name=name: self.actions.behaviour(
+                                op, name, robot=self.robot_dd.value
+                            ),
+                        )
+            self.behaviour_rows[name] = row
+        names = tuple(sorted(self.behaviour_rows)) or ("-",)
+        if tuple(self.swap_from.options) != names:
+            self.swap_from.options = names
+            if self.swap_from.value not in names:
+                self.swap_from.value = names[0]

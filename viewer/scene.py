@@ -1,0 +1,247 @@
+"""The top-down 3D scene, in metres on the z = 0 plane: walls, robots, sonar, trail and the map.
+
+``Scene.update(snap)`` is called by the render loop (at most ``--rate`` Hz) and sends only what
+changed: a robot is a moved frame, sonar rays are 16 segments, the map grows by append-only
+point-cloud chunks (the whole cloud is never re-sent), and wall lines are re-sent only when the
+mapper's list changes. Each layer is a frame node whose visibility the panel toggles.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import viser
+
+from viewer.state import Snapshot
+
+WALL = (0, 90, 255)
+ROBOT = (255, 120, 0)
+POSE = (0, 200, 220)
+TRAIL = (255, 190, 120)
+POINTS = (200, 0, 200)
+LINES = (110, 0, 110)
+NEAR, FAR = np.array([230, 30, 30]), np.array([60, 180, 60])
+"""Sonar ray colours at zero range and at max range (linear in between)."""
+
+LAYERS = ("grid", "walls", "robots", "pose", "trail", "sonar", "points", "lines")
+FOV = math.radians(35.0)
+"""Vertical field of view of the top-down camera, rad (small, so the view is nearly flat)."""
+TRAIL_PERIOD = 1.0
+"""s (wall) between trail re-sends: the whole trail is at most ~14 kB, so at most that per s."""
+FOLLOW_HEIGHT = 8.0
+"""m, camera height when following a robot (about 5 m of floor across)."""
+
+
+def wxyz_z(theta: float) -> tuple[float, float, float, float]:
+    """Quaternion (w, x, y, z) of a rotation by ``theta`` rad about +z."""
+    return (math.cos(theta / 2), 0.0, 0.0, math.sin(theta / 2))
+
+
+def segments(flat: list[float], z: float = 0.0) -> np.ndarray:
+    """Flat ``[x1, y1, x2, y2, ...]`` to viser's (N, 2, 3) segment array."""
+    a = np.asarray(flat, dtype=np.float32).reshape(-1, 2, 2)
+    return np.concatenate([a, np.full((len(a), 2, 1), z, np.float32)], axis=2)
+
+
+def circle(radius: float, n: int = 24) -> np.ndarray:
+    """A circle of ``n`` segments around the origin plus a heading stroke along +x."""
+    a = np.linspace(0, 2 * math.pi, n + 1)
+    pts = np.stack([radius * np.cos(a), radius * np.sin(a), np.zeros_like(a)], axis=1)
+    ring = np.stack([pts[:-1], pts[1:]], axis=1)
+    nose = np.array([[[0, 0, 0], [radius * 1.3, 0, 0]]])
+    return np.concatenate([ring, nose]).astype(np.float32)
+
+
+def ray_colours(ranges: list[float], max_range: float) -> np.ndarray:
+    """(N, 2, 3) uint8: red near, green far, per ray."""
+    f = np.clip(np.asarray(ranges, dtype=np.float64) / max(max_range, 1e-6), 0.0, 1.0)
+    rgb = (NEAR[None, :] * (1 - f[:, None]) + FAR[None, :] * f[:, None]).astype(np.uint8)
+    return np.repeat(rgb[:, None, :], 2, axis=1)
+
+
+def view_height(walls: list[float], fov: float = FOV) -> tuple[float, float, float]:
+    """Camera (cx, cy, height) in m that fits every wall in view."""
+    if not walls:
+        return 0.0, 0.0, 15.0
+    a = np.asarray(walls).reshape(-1, 2)
+    lo, hi = a.min(axis=0), a.max(axis=0)
+    cx, cy = (lo + hi) / 2
+    half = max(hi - lo) / 2 + 0.5
+    # Aim a little right of the centre: the side panel covers the right of the canvas.
+    return float(cx + 0.3 * half), float(cy), float(half / math.tan(fov / 2) * 1.05)
+
+
+class RobotNodes:
+    """The scene nodes of one robot."""
+
+    def __init__(self, scene: viser.SceneApi, robot: str, radius: float):
+        self.robot = robot
+        self.body = scene.add_frame(f"/robots/{robot}", show_axes=False)
+        scene.add_line_segments(f"/robots/{robot}/body", circle(radius), ROBOT, thickness=0.05)
+        scene.add_label(f"/robots/{robot}/label", robot, position=(0.0, 0.0, 0.1))
+        self.pose = scene.add_frame(f"/pose/{robot}", show_axes=False, visible=False)
+        scene.add_line_segments(
+            f"/pose/{robot}/ring", circle(radius * 0.8, 16), POSE, thickness=0.03
+        )
+        self.trail = None
+        self.trail_key = None  # (length, last point) of the trail drawn
+        self.trail_sent = -math.inf  # time.monotonic() of the last trail send
+        self.sonar = None
+        self.sonar_tick = -1
+        self.epoch = -1  # map epoch drawn; a new epoch (reset, resync) redraws from scratch
+        self.epoch_frame = None
+        self.chunks = 0  # point-cloud chunks drawn in this epoch
+        self.drawn = 0  # coordinates of the map drawn so far
+        self.lines = None
+        self.lines_key = None
+
+
+class Scene:
+    """Owns the scene graph and pushes changes from StackState snapshots into it."""
+
+    def __init__(self, server: viser.ViserServer, point_size: float = 0.03):
+        self.server = server
+        self.scene = server.scene
+        self.point_size = point_size
+        self.scene.set_up_direction("+z")
+        self.layers = {name: self.scene.add_frame(f"/{name}", show_axes=False) for name in LAYERS}
+        self.scene.add_grid(
+            "/grid/g",
+            width=40.0,
+            height=40.0,
+            cell_size=1.0,
+            section_size=5.0,
+            plane="xy",
+            position=(0.0, 0.0, -0.01),
+        )
+        self.robots: dict[str, RobotNodes] = {}
+        self.world_name = None
+        self.walls: list[float] = []
+        self.chunks_sent = 0
+
+    def set_visible(self, layer: str, visible: bool) -> None:
+        self.layers[layer].visible = visible
+
+    def camera_target(self) -> tuple[float, float, float]:
+        return view_height(self.walls)
+
+    def update(self, snap: Snapshot) -> None:
+        """Bring the scene up to date with ``snap`` (called from the render loop only)."""
+        with self.server.atomic():
+            if snap.world is not None and snap.world.name != self.world_name:
+                self._walls(snap.world)
+            for name, r in snap.robots.items():
+                nodes = self.robots.get(name)
+                if nodes is None:
+                    radius = r.info.radius if r.info is not None else 0.34
+                    nodes = self.robots[name] = RobotNodes(self.scene, name, radius)
+                self._robot(nodes, r)
+                self._map(nodes, r)
+
+    def _walls(self, world) -> None:
+        self.world_name = world.name
+        self.walls = list(world.walls)
+        if world.walls:
+            self.scene.add_line_segments(
+                "/walls/w", segments(world.walls, 0.01), WALL, thickness=0.06
+            )
+        if world.points:
+            pts = np.asarray(world.points, dtype=np.float32).reshape(-1, 2)
+            xyz = np.concatenate([pts, np.zeros((len(pts), 1), np.float32)], axis=1)
+            self.scene.add_point_cloud(
+                "/walls/p", xyz, WALL, point_size=0.06, point_shading="flat", precision="float32"
+            )
+
+    def _robot(self, nodes: RobotNodes, r) -> None:
+        name = nodes.robot
+        if r.truth is not None:
+            nodes.body.position = (r.truth.x, r.truth.y, 0.02)
+            nodes.body.wxyz = wxyz_z(r.truth.theta)
+        if r.pose is not None:
+            nodes.pose.visible = True
+            nodes.pose.position = (r.pose.x, r.pose.y, 0.03)
+            nodes.pose.wxyz = wxyz_z(r.pose.theta)
+        now = time.monotonic()
+        if (
+            len(r.trail) >= 2
+            and (len(r.trail), r.trail[-1]) != nodes.trail_key
+            and now - nodes.trail_sent >= TRAIL_PERIOD
+        ):
+            nodes.trail_sent = now
+            pts = np.asarray(r.trail, dtype=np.float32)
+            seg = segments(np.stack([pts[:-1], pts[1:]], axis=1).reshape(-1).tolist(), 0.0)
+            if nodes.trail is None:
+                nodes.trail = self.scene.add_line_segments(
+                    f"/trail/{name}", seg, TRAIL, thickness=0.03
+                )
+            else:
+                nodes.trail.points = seg
+            nodes.trail_key = (len(r.trail), r.trail[-1])
+        if (
+            r.sonar is not None
+            and r.info is not None
+            and r.sonar.tick != nodes.sonar_tick
+            and len(r.info.sonar_x) == len(r.sonar.ranges)
+        ):
+            nodes.sonar_tick = r.sonar.tick
+            sx, sy, sh = (
+                np.asarray(v) for v in (r.info.sonar_x, r.info.sonar_y, r.info.sonar_heading)
+            )
+            rng = np.asarray(r.sonar.ranges)
+            start = np.stack([sx, sy, np.full_like(sx, 0.01)], axis=1)
+            end = np.stack(
+                [sx + rng * np.cos(sh), sy + rng * np.sin(sh), np.full_like(sx, 0.01)], axis=1
+            )
+            seg = np.stack([start, end], axis=1).astype(np.float32)
+            colours = ray_colours(r.sonar.ranges, r.sonar.max_range)
+            if nodes.sonar is None:
+                nodes.sonar = self.scene.add_line_segments(
+                    f"/sonar/{name}", seg, colours, thickness=0.015
+                )
+            else:
+                nodes.sonar.points = seg
+                nodes.sonar.colors = colours
+            if r.truth is not None:
+                nodes.sonar.position = (r.truth.x, r.truth.y, 0.0)
+                nodes.sonar.wxyz = wxyz_z(r.truth.theta)
+
+    def _map(self, nodes: RobotNodes, r) -> None:
+        name = nodes.robot
+        if r.map_epoch != nodes.epoch:
+            if nodes.epoch_frame is not None:
+                nodes.epoch_frame.remove()  # drops every chunk of the old map with it
+            nodes.epoch = r.map_epoch
+            nodes.epoch_frame = self.scene.add_frame(
+                f"/points/{name}/e{nodes.epoch}", show_axes=False
+            )
+            nodes.drawn = 0
+            nodes.chunks = 0
+        if r.n_points > nodes.drawn:
+            new = np.asarray(r.points[nodes.drawn : r.n_points], dtype=np.float32).reshape(-1, 2)
+            xyz = np.concatenate([new, np.full((len(new), 1), 0.02, np.float32)], axis=1)
+            self.scene.add_point_cloud(
+                f"/points/{name}/e{nodes.epoch}/c{nodes.chunks}",
+                xyz,
+                POINTS,
+                point_size=self.point_size,
+                point_shading="flat",
+            )
+            nodes.chunks += 1
+            self.chunks_sent += 1
+            nodes.drawn = r.n_points
+        key = (len(r.lines), tuple(r.lines[-4:]))
+        if key != nodes.lines_key:
+            nodes.lines_key = key
+            if r.lines:
+                seg = segments(r.lines, 0.015)
+                if nodes.lines is None:
+                    nodes.lines = self.scene.add_line_segments(
+                        f"/lines/{name}", seg, LINES, thickness=0.04
+                    )
+                else:
+                    nodes.lines.points = seg
+            elif nodes.lines is not None:
+                nodes.lines.remove()
+                nodes.lines = None
