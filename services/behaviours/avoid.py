@@ -13,7 +13,7 @@ until the way ahead is clear, so it does not dither in corners (seed Fig. 12c).
 
 Two additions to the seed, found by tuning in ``services.arbiter.inprocess``: the +-90 deg side
 transducers also trigger, at ``side_proximity`` (0.12 m), since a convex corner can slip between
-the front rays; and closer than ``stop_distance`` (0.12 m) the turn is made on the spot, since
+the front rays; and closer than ``stop_distance`` (0.18 m) the turn is made on the spot, since
 the robot's rotation cannot reverse at once and 0.025 m/s forward pushed it into corners.
 """
 
@@ -40,7 +40,7 @@ class Avoid(Behaviour):
         ahead_deg: float = 50.0,  # deg, transducers within +- this count as "ahead"
         head_on_tolerance: float = 0.02,  # m, left and right this close count as head-on
         side_proximity: float = 0.12,  # m from the body, for the +-90 deg side transducers
-        stop_distance: float = 0.12,  # m from the body: closer than this, turn on the spot
+        stop_distance: float = 0.18,  # m from the body: closer than this, turn on the spot
         **base,
     ):
         super().__init__(**base)

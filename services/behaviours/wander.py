@@ -4,7 +4,8 @@ Drive at ``speed`` (0.05 m/s) for a random ``500 + rand() % 1000`` mm (0.5-1.5 m
 odometry from where the last turn ended), then turn by ``20 + rand() % 140`` degrees (20-159);
 an odd angle turns right, an even one left, as in the seed. The turn is complete when the
 odometry heading reaches (or passes) the heading at its start plus the angle, within
-``tolerance_deg``. During a turn the behaviour asks for the remaining heading change at zero
+``tolerance_deg``; a turn that other behaviours keep undoing is given up after
+``turn_timeout`` (15 s, an addition to the seed against livelock). During a turn the behaviour asks for the remaining heading change at zero
 speed. It always has an opinion, so it is the fallback when nothing else wants to move.
 The random source is ``random.Random(seed)``: one seed, one trace.
 """
@@ -36,6 +37,7 @@ class Wander(Behaviour):
         min_angle_deg: int = 20,  # deg
         max_angle_deg: int = 160,  # deg (exclusive, in whole degrees)
         tolerance_deg: float = 2.0,  # deg: the turn counts as complete this close
+        turn_timeout: float = 15.0,  # s: a turn not done by then (blocked) is given up
         seed: int | None = 0,
         **base,
     ):
@@ -44,6 +46,8 @@ class Wander(Behaviour):
         self.min_mm, self.max_mm = round(min_distance * 1000), round(max_distance * 1000)
         self.min_deg, self.max_deg = int(min_angle_deg), int(max_angle_deg)
         self.tolerance = math.radians(float(tolerance_deg))
+        self.turn_timeout = float(turn_timeout)
+        self.turn_start = 0.0  # s, sim time the turn began
         self.seed = seed
         self.rng = random.Random(seed)
         self.distance = 0.0  # m, this leg's length
@@ -78,8 +82,10 @@ class Wander(Behaviour):
             self.turn_sign = -1 if angle % 2 else 1  # odd right, even left
             self.target = wrap(obs.theta + self.turn_sign * math.radians(angle))
             self.state = "TURN_RIGHT" if self.turn_sign < 0 else "TURN_LEFT"
+            self.turn_start = obs.t
         remaining = wrap(self.target - obs.theta)
-        if remaining * self.turn_sign <= self.tolerance:  # reached or passed
+        timed_out = obs.t - self.turn_start > self.turn_timeout
+        if remaining * self.turn_sign <= self.tolerance or timed_out:  # reached, passed, gave up
             self.state = "FORWARD"
             self.origin = (obs.x, obs.y)
             self.distance = self.draw_distance()
