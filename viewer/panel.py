@@ -55,6 +55,7 @@ def behaviour_text(r) -> str:
     )
     rows = [
         f"**winner: {st.winner or 'none'}** · tick {st.tick}  ",
+        f"map {r.n_points // 2} points, {len(r.lines) // 4} lines  ",
         f"cmd v {cmd.v:+.3f} m/s, {turn}",
         "",
         "| behaviour | prio | state | alive | answered | suppressed |",

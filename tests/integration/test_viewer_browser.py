@@ -1,0 +1,91 @@
+"""The dashboard in a real headless Chromium over a real stack (``brooks up`` on the test router).
+
+Opens the page, waits for the live winner in the behaviour panel, presses "kill wander" (the
+supervisor kills the process, the arbiter reports it dead, the panel shows it), and checks a
+screenshot's pixels for the wall, robot and map-point colours.
+"""
+
+from __future__ import annotations
+
+import re
+import time
+
+import pytest
+
+from brooks.procs import Child, free_port
+from tests.conftest import wait_for
+from viewer import scene
+from viewer.headless import HIDE_NOTICES, count_colour, launch
+
+playwright_api = pytest.importorskip("playwright.sync_api")
+
+URL = re.compile(r"brooks viewer: (http://\S+)")
+
+
+def start_stack(router, services, tmp_path) -> tuple[Child, str]:
+    """``brooks up`` joined to the test router; returns the child and the dashboard URL."""
+    log_dir = tmp_path / "up"
+    args = [
+        "up",
+        "--connect",
+        f"tcp/127.0.0.1:{router.port}",
+        "--namespace",
+        router.namespace,
+        "--viewer-port",
+        str(free_port()),
+        "--log-dir",
+        str(log_dir),
+        "--seed",
+        "3",
+    ]
+    child = Child("up", args, tmp_path / "up.log")
+    services.children.append(child)
+
+    def url():
+        path = log_dir / "viewer.log"
+        m = URL.search(path.read_text(errors="replace")) if path.exists() else None
+        return m.group(1) if m else None
+
+    return child, wait_for(url, timeout=30, what="the viewer's URL in its log")
+
+
+@pytest.mark.timeout(150)
+def test_dashboard_shows_stack_kills_behaviour_and_draws(router, services, tmp_path):
+    child, url = start_stack(router, services, tmp_path)
+    with playwright_api.sync_playwright() as p:
+        browser = launch(p)
+        try:
+            page = browser.new_page(viewport={"width": 1400, "height": 900})
+            page.goto(url)
+            page.add_style_tag(content=HIDE_NOTICES)
+            # the live winner, as the arbiter reports it
+            page.wait_for_selector("text=/winner: (avoid|follow|wander)/", timeout=60_000)
+            row = page.locator("tr", has_text="wander").first
+            assert "alive" in row.inner_text()
+            # the map grows: at least some points
+            page.wait_for_function(
+                "() => /map ([1-9][0-9]*) points/.test(document.body.innerText)", timeout=60_000
+            )
+            page.get_by_role("button", name="kill wander").click()
+            page.wait_for_function(
+                """() => [...document.querySelectorAll('tr')].some(
+                       tr => tr.innerText.includes('wander') && tr.innerText.includes('dead'))""",
+                timeout=20_000,
+            )
+            assert "kill wander: ok" in page.inner_text("body")
+            page.add_style_tag(content=HIDE_NOTICES)
+            time.sleep(2.0)  # a few renders in software GL
+            png = page.screenshot()
+            notice = page.get_by_text("Software WebGL rendering detected")
+            assert notice.count() == 0 or not notice.first.is_visible()
+        finally:
+            browser.close()
+    assert child.alive(), child.log_text()[-2000:]
+    canvas = (0, 0, 950, 900)  # left of the side panel
+    walls = count_colour(png, scene.WALL, box=canvas)
+    robot = count_colour(png, scene.ROBOT, box=canvas)
+    points = count_colour(png, scene.POINTS, box=canvas)
+    (tmp_path / "dashboard.png").write_bytes(png)
+    assert walls > 500, f"wall pixels {walls}"
+    assert robot > 50, f"robot pixels {robot}"
+    assert points > 10, f"map point pixels {points}"

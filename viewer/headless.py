@@ -1,0 +1,53 @@
+"""Driving the dashboard in Debian's headless Chromium (Playwright), for tests and benchmarks.
+
+Flags from ../shared/reference/zenoh-viser-notes.md: SwiftShader WebGL, and no background
+networking (which would flood a closed network). Never ``playwright install``.
+"""
+
+from __future__ import annotations
+
+import io
+
+import numpy as np
+
+CHROMIUM = "/usr/bin/chromium"
+FLAGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--use-angle=swiftshader",
+    "--enable-unsafe-swiftshader",
+]
+
+HIDE_NOTICES = """
+.mantine-Notifications-root, .mantine-Notification-root { display: none !important; }
+"""
+"""CSS hiding viser's notifications (the "Software WebGL rendering detected" notice)."""
+
+
+def launch(playwright):
+    """A headless Chromium browser (fresh temporary profile)."""
+    return playwright.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
+
+
+def count_colour(
+    png: bytes,
+    rgb: tuple[int, int, int],
+    tol: int = 40,
+    box: tuple[int, int, int, int] | None = None,
+) -> int:
+    """Pixels of a PNG within ``tol`` (max channel difference) of ``rgb``, inside ``box``
+    (left, top, right, bottom) if given."""
+    from PIL import Image
+
+    img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(np.int16)
+    if box is not None:
+        left, top, right, bottom = box
+        img = img[top:bottom, left:right]
+    diff = np.abs(img - np.asarray(rgb, dtype=np.int16)).max(axis=2)
+    return int((diff <= tol).sum())
