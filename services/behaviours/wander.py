@@ -5,8 +5,9 @@ odometry from where the last turn ended), then turn by ``20 + rand() % 140`` deg
 an odd angle turns right, an even one left, as in the seed. The turn is complete when the
 odometry heading reaches (or passes) the heading at its start plus the angle, within
 ``tolerance_deg``; a turn that other behaviours keep undoing is given up after
-``turn_timeout`` (15 s, an addition to the seed against livelock). During a turn the behaviour asks for the remaining heading change at zero
-speed. It always has an opinion, so it is the fallback when nothing else wants to move.
+``turn_timeout`` (15 s, an addition to the seed against livelock). During a turn the
+behaviour asks for the remaining heading change at zero speed. It always has an opinion, so it
+is the fallback when nothing else wants to move.
 The random source is ``random.Random(seed)``: one seed, one trace.
 """
 
