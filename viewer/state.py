@@ -164,7 +164,7 @@ class StackState:
         r.truth = msg
         if msg.t < r.last_sample_t:
             r.last_sample_t = -math.inf
-        if msg.t - r.last_sample_t < SAMPLE_DT:
+        if msg.t - r.last_sample_t < SAMPLE_DT - 1e-6:  # tolerate float tick * dt
             return
         r.last_sample_t = msg.t
         r.trail.append((msg.x, msg.y))

@@ -1,0 +1,162 @@
+"""StackState: latest data per robot, sampling, map catch-up from snapshots, resets."""
+
+from __future__ import annotations
+
+import math
+
+from brooks.messages import (
+    ArbiterStatus,
+    BehaviourStatus,
+    Clock,
+    Command,
+    MapLines,
+    MapPoints,
+    MapSnapshot,
+    RobotInfo,
+    Sonar,
+    Truth,
+)
+from brooks.robots import PEOPLEBOT
+from viewer import state as st
+
+
+def truth(tick: int, x: float = 0.0, clearance: float = 1.0) -> Truth:
+    return Truth(
+        robot="r0",
+        tick=tick,
+        t=tick * 0.1,
+        x=x,
+        y=0.0,
+        theta=0.0,
+        v=0.0,
+        w=0.0,
+        clearance=clearance,
+        collided=False,
+    )
+
+
+def points(seq: int, n: int = 2) -> MapPoints:
+    return MapPoints(robot="r0", tick=seq, t=seq * 0.1, seq=seq, xy=[float(seq)] * (2 * n))
+
+
+def info() -> RobotInfo:
+    m = PEOPLEBOT
+    return RobotInfo(
+        robot="r0",
+        model=m.name,
+        radius=m.radius,
+        wheelbase=m.wheelbase,
+        wheel_radius=m.wheel_radius,
+        ticks_per_rev=m.ticks_per_rev,
+        max_vel=m.max_vel,
+        max_rot_vel=m.max_rot_vel,
+        sonar_x=[s[0] for s in m.sonar],
+        sonar_y=[s[1] for s in m.sonar],
+        sonar_heading=[s[2] for s in m.sonar],
+        max_range=5.0,
+        start_x=0.0,
+        start_y=0.0,
+        start_theta=0.0,
+    )
+
+
+def test_trail_and_plot_are_sampled_every_sample_dt_of_sim_time():
+    s = st.StackState()
+    for k in range(100):  # 10 s of sim time at dt 0.1
+        s.apply("k", truth(k, x=k * 0.01))
+    r = s.snapshot().robots["r0"]
+    assert r.truth.tick == 99  # always the newest
+    # one sample per SAMPLE_DT (0.2 s): 50 samples, not 100
+    assert len(r.trail) == 50
+    assert len(r.plot) == 50
+
+
+def test_plot_keeps_only_the_last_minute():
+    s = st.StackState()
+    for k in range(0, 1500, 2):  # 150 s of sim time
+        s.apply("k", truth(k))
+    r = s.snapshot().robots["r0"]
+    span = r.plot[-1][0] - r.plot[0][0]
+    assert span <= st.PLOT_WINDOW
+    assert span > st.PLOT_WINDOW - 1.0
+
+
+def test_follow_error_uses_side_sonars_and_is_nan_without_an_edge():
+    i = info()
+    ranges = [5.0] * 16
+    assert math.isnan(
+        st.follow_error(Sonar(robot="r0", tick=0, t=0, ranges=ranges, max_range=5.0), i)
+    )
+    ranges[0] = 0.7  # transducer 0 looks left (90 degrees)
+    err = st.follow_error(Sonar(robot="r0", tick=0, t=0, ranges=ranges, max_range=5.0), i)
+    assert math.isclose(err, 0.7 - st.FOLLOW_SETPOINT)
+    ranges = [5.0] * 16
+    ranges[3] = 0.3  # straight ahead (10 degrees): not a side sonar
+    assert math.isnan(
+        st.follow_error(Sonar(robot="r0", tick=0, t=0, ranges=ranges, max_range=5.0), i)
+    )
+
+
+def test_late_joiner_holds_batches_until_the_snapshot_then_appends_newer_ones():
+    s = st.StackState()
+    s.apply("k", points(5))  # joined late: batch 5 before any snapshot
+    s.apply("k", points(6))
+    assert s.snapshot().robots["r0"].n_points == 0
+    s.apply("k", MapSnapshot(robot="r0", tick=5, seq=5, xy=[9.0] * 12, lines=[0, 0, 1, 1]))
+    r = s.snapshot().robots["r0"]
+    assert r.map_seq == 6
+    assert r.points[: r.n_points] == [9.0] * 12 + [6.0] * 4  # snapshot, then batch 6 only
+    assert r.lines == [0, 0, 1, 1]
+    assert not r.needs_snapshot
+
+
+def test_batches_from_the_start_need_no_snapshot_and_a_gap_asks_for_one():
+    s = st.StackState()
+    for seq in range(3):
+        s.apply("k", points(seq))
+    r = s.snapshot().robots["r0"]
+    assert r.n_points == 12 and not r.needs_snapshot
+    s.apply("k", points(5))  # 3 and 4 lost
+    r = s.snapshot().robots["r0"]
+    assert r.needs_snapshot and r.n_points == 12
+    assert s.counts["map_gap"] == 1
+
+
+def test_reset_clock_clears_trail_plot_and_map_and_bumps_the_epoch():
+    s = st.StackState()
+    s.apply("k", Clock(tick=50, t=5.0, mode="realtime", speed=1.0, paused=False))
+    s.apply("k", truth(50))
+    s.apply("k", points(0))
+    s.apply("k", MapLines(robot="r0", tick=50, t=5.0, lines=[0, 0, 1, 0]))
+    before = s.snapshot().robots["r0"]
+    s.apply("k", Clock(tick=0, t=0.0, mode="realtime", speed=1.0, paused=False))
+    r = s.snapshot().robots["r0"]
+    assert r.n_points == 0 and r.lines == [] and len(r.trail) == 0
+    assert r.map_epoch > before.map_epoch
+
+
+def test_behaviour_missing_from_status_is_marked_dead():
+    s = st.StackState()
+
+    def status(names):
+        rows = [
+            BehaviourStatus(
+                name=n,
+                priority=p,
+                state="S",
+                alive=True,
+                answered=True,
+                active=True,
+                suppressed=False,
+            )
+            for n, p in names
+        ]
+        cmd = Command(robot="r0", tick=1, t=0.1, v=0.1)
+        return ArbiterStatus(
+            robot="r0", tick=1, t=0.1, winner=names[0][0], behaviours=rows, cmd=cmd
+        )
+
+    s.apply("k", status([("avoid", 70), ("wander", 50)]))
+    s.apply("k", status([("avoid", 70)]))
+    b = s.snapshot().robots["r0"].behaviours
+    assert b["avoid"]["alive"] and not b["wander"]["alive"]
