@@ -126,9 +126,11 @@ def test_live_operations(stack):
     # kill follow: it goes, the others drive on, no tick lacks a command
     assert "follow stopped" in stack.ctl("kill", "follow").stdout
     assert stack.table()["follow"][4] == "stopped"
+    stack.status.drain()
     mark = len(cmd_ticks(stack, ticks))
     wait_for(lambda: len(cmd_ticks(stack, ticks)) > mark + 20, 60, what="commands after kill")
-    live = {b.name for _, s in stack.status.drain() for b in s.behaviours if b.alive}
+    _, last = stack.status.drain()[-1]
+    live = {b.name for b in last.behaviours if b.alive}
     assert "follow" not in live and {"avoid", "wander"} <= live
 
     # start follow again
