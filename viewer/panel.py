@@ -17,8 +17,10 @@ from viewer.actions import Actions, map_file, registered_behaviours, render_png
 from viewer.scene import LAYERS, Scene
 from viewer.state import Snapshot
 
-PLOT_PERIOD = 0.5
-"""s (wall) between plot updates: each sends the whole minute of samples (~10 kB)."""
+PLOT_PERIOD = 1.0
+"""s (wall) between plot updates: each re-sends the whole minute shown."""
+PLOT_POINTS = 150
+"""Most samples per plotted series (the minute at 0.4 s spacing; ~3.6 kB per plot update)."""
 
 
 def _yes(flag: bool) -> str:
@@ -77,6 +79,7 @@ def plot_arrays(r) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:
         z = np.zeros(1)
         return (z, z), (z, z, z)
     a = np.asarray(r.plot, dtype=np.float64)
+    a = a[:: max(1, math.ceil(len(a) / PLOT_POINTS))]  # thin to bound the bytes per update
     t = a[:, 0]
     return (t, a[:, 1]), (t, a[:, 2], a[:, 3])
 

@@ -1,0 +1,181 @@
+"""Dashboard benchmarks in headless Chromium; prints figures, asserts nothing.
+
+1. ``traffic``: bytes per second the viewer sends to one browser (websocket frames the page
+   receives, counted with Playwright's ``framereceived``) while ``brooks up`` runs.
+2. ``bigmap``: a fake stack (viewer/fake.py) grows the map fast; every step the page's frame
+   rate (requestAnimationFrame callbacks per second) and the panel's tick text are sampled, and
+   the largest map at which the page still updates at least once a second is reported.
+
+Usage: .venv/bin/python bench/bench_viewer.py [traffic|bigmap|all] [--seconds 20]
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+import threading
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from playwright.sync_api import sync_playwright  # noqa: E402
+
+from brooks import bus  # noqa: E402
+from brooks.procs import Child, free_port  # noqa: E402
+from viewer.fake import FakeStack  # noqa: E402
+from viewer.headless import HIDE_NOTICES, launch  # noqa: E402
+
+URL = re.compile(r"brooks viewer: (http://\S+)")
+TICK = re.compile(r"tick\s+(\d+)")
+FPS_JS = """() => { window.__frames = 0; window.__ticks = 0; let last = null;
+  const f = () => { window.__frames++; requestAnimationFrame(f); }; requestAnimationFrame(f);
+  setInterval(() => { const m = document.body.innerText.match(/tick\\s+(\\d+)/);
+    if (m && m[1] !== last) { last = m[1]; window.__ticks++; } }, 100); }"""
+"""In-page counters: animation frames, and changes of the panel's tick text (polled at 10 Hz)."""
+
+
+def wait_url(read, timeout=40.0) -> str:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        m = URL.search(read())
+        if m:
+            return m.group(1)
+        time.sleep(0.1)
+    raise SystemExit("viewer did not print its URL")
+
+
+def open_page(p, url: str, counter: dict, size=(1400, 900)):
+    browser = launch(p)
+    page = browser.new_page(viewport={"width": size[0], "height": size[1]})
+
+    def on_ws(ws):
+        def on_frame(payload):
+            counter["bytes"] += len(payload)
+            counter["frames"] += 1
+
+        ws.on("framereceived", on_frame)
+
+    page.on("websocket", on_ws)
+    page.goto(url)
+    page.add_style_tag(content=HIDE_NOTICES)
+    page.wait_for_selector("text=/tick/", timeout=60_000)
+    return browser, page
+
+
+def traffic(seconds: float, mode: str) -> None:
+    tmp = Path(f"/tmp/bench_viewer_{free_port()}")
+    port, vport = free_port(), free_port()
+    args = [
+        "up",
+        "--port",
+        str(port),
+        "--namespace",
+        "bench",
+        "--viewer-port",
+        str(vport),
+        "--log-dir",
+        str(tmp / "logs"),
+        "--mode",
+        mode,
+    ]
+    up = Child("up", args, tmp / "up.log")
+    log = tmp / "logs" / "viewer.log"
+    try:
+        url = wait_url(lambda: log.read_text(errors="replace") if log.exists() else "")
+        counter = {"bytes": 0, "frames": 0}
+        with sync_playwright() as p:
+            browser, page = open_page(p, url, counter)
+            time.sleep(3.0)  # skip the initial scene and GUI
+            b0, f0, t0 = counter["bytes"], counter["frames"], time.monotonic()
+            tick0 = int(TICK.search(page.inner_text("body")).group(1))
+            time.sleep(seconds)
+            dt = time.monotonic() - t0
+            tick1 = int(TICK.search(page.inner_text("body")).group(1))
+            bytes_, frames = counter["bytes"] - b0, counter["frames"] - f0
+            browser.close()
+        print(
+            f"traffic ({mode}, {dt:.0f} s, {tick1 - tick0} sim ticks): "
+            f"{bytes_ / dt / 1000:.1f} kB/s, {frames / dt:.1f} websocket frames/s "
+            f"to one browser"
+        )
+    finally:
+        up.stop()
+
+
+def measure(page, step_s: float) -> tuple[float, float]:
+    """(frames/s, panel tick changes/s) over ``step_s`` s."""
+    f0, c0 = page.evaluate("() => [window.__frames, window.__ticks]")
+    t0 = time.monotonic()
+    time.sleep(step_s)
+    f1, c1 = page.evaluate("() => [window.__frames, window.__ticks]")
+    dt = time.monotonic() - t0
+    return (f1 - f0) / dt, (c1 - c0) / dt
+
+
+def bigmap(per_tick: int, limit: int, step_s: float, size=(1400, 900)) -> None:
+    port = free_port()
+    router = bus.open_session(bus.router_bus(port, "bench"))
+    cfg = bus.client_bus(port, "bench")
+    stop = threading.Event()
+    tmp = Path(f"/tmp/bench_viewer_{port}")
+    viewer = Child("viewer", ["viewer", "--port", "0", *cfg.to_args()], tmp / "viewer.log")
+    with bus.open_session(cfg) as session:
+        fake = FakeStack(session, cfg.keys, rate=10.0, points_per_tick=0)
+        threading.Thread(target=fake.run, args=(stop,), daemon=True).start()
+        try:
+            url = wait_url(viewer.log_text)
+            counter = {"bytes": 0, "frames": 0}
+            with sync_playwright() as p:
+                browser, page = open_page(p, url, counter, size)
+                page.evaluate(FPS_JS)
+                fps, updates = measure(page, step_s)
+                print(f"map       0 points: {fps:5.1f} frames/s, {updates:4.1f} panel updates/s")
+                best, target = 0, 5000
+                while target <= limit:
+                    fake.points_per_tick = per_tick  # grow the map to the target
+                    while len(fake.xy) // 2 < target:
+                        time.sleep(0.05)
+                    fake.points_per_tick = 0
+                    time.sleep(1.0)  # let the last chunks arrive
+                    n = len(fake.xy) // 2
+                    fps, updates = measure(page, step_s)
+                    ok = fps >= 1.0 and updates >= 1.0
+                    print(
+                        f"map {n:>7} points: {fps:5.1f} frames/s, {updates:4.1f} panel "
+                        f"updates/s {'ok' if ok else 'TOO SLOW'}",
+                        flush=True,
+                    )
+                    if not ok:
+                        break
+                    best, target = n, target * 2
+                browser.close()
+            print(f"largest map still updating at >= 1/s: {best} points (tried up to {limit})")
+        finally:
+            stop.set()
+            fake.close()
+            viewer.stop()
+    router.close()
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("what", nargs="?", default="all", choices=["traffic", "bigmap", "all"])
+    ap.add_argument("--seconds", type=float, default=20.0, help="traffic run length, s")
+    ap.add_argument("--mode", default="realtime", choices=["realtime", "lockstep"])
+    ap.add_argument("--per-tick", type=int, default=2000, help="bigmap: points per fake tick")
+    ap.add_argument("--limit", type=int, default=400_000, help="bigmap: stop at this many")
+    ap.add_argument("--step", type=float, default=4.0, help="bigmap: s per measurement")
+    ap.add_argument("--size", default="1400x900", help="browser viewport, WxH px")
+    args = ap.parse_args(argv)
+    if args.what in ("traffic", "all"):
+        traffic(args.seconds, args.mode)
+    if args.what in ("bigmap", "all"):
+        w, h = (int(v) for v in args.size.split("x"))
+        bigmap(args.per_tick, args.limit, args.step, (w, h))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
