@@ -327,13 +327,17 @@ def _fraction(text: str) -> float:
 
 
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="brooks sim", description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(
+        prog="brooks sim",
+        description=__doc__.split("\n")[0],
+        epilog="--mode realtime|lockstep picks the sim's timing (default realtime); "
+        "--mode client|peer|router stays the Zenoh mode.",
+    )
     d = SimOptions()
     p.add_argument("--map", default=d.map, help="built-in arena, octagon, square or a .map path")
     p.add_argument("--model", choices=sorted(MODELS), default=d.model)
     p.add_argument("--robots", type=_positive(int), default=d.robots)
     p.add_argument("--seed", type=int, default=d.seed)
-    p.add_argument("--mode", choices=["realtime", "lockstep"], default=d.mode)
     p.add_argument("--speed", type=_positive(float), default=d.speed, help="real-time factor")
     p.add_argument("--dt", type=_positive(float), default=d.dt, help="control period, s")
     p.add_argument("--substeps", type=_positive(int), default=d.substeps)
@@ -369,13 +373,37 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+SIM_MODES = ("realtime", "lockstep")
+
+
+def split_mode(argv: list[str]) -> tuple[str, list[str]]:
+    """Take ``--mode realtime|lockstep`` out of ``argv``: the bus flags own ``--mode`` for Zenoh's
+    client/peer/router, and callers pass both (the last sim mode given wins)."""
+    mode, rest, i = SimOptions.mode, [], 0
+    while i < len(argv):
+        arg = argv[i]
+        if arg == "--mode" and i + 1 < len(argv) and argv[i + 1] in SIM_MODES:
+            mode, i = argv[i + 1], i + 2
+            continue
+        if arg.startswith("--mode=") and arg[7:] in SIM_MODES:
+            mode, i = arg[7:], i + 1
+            continue
+        rest.append(arg)
+        i += 1
+    return mode, rest
+
+
 def cli(argv: list[str]) -> int:
     p = parser()
+    mode, argv = split_mode(list(argv))
     args = p.parse_args(argv)
     bus = busmod.bus_from_args(args, p)
     if args.ticks < 0:
         p.error("--ticks must be >= 0")
-    options = SimOptions(**{k: v for k, v in vars(args).items() if k in SimOptions.__annotations__})
+    fields = {
+        k: v for k, v in vars(args).items() if k in SimOptions.__annotations__ and k != "mode"
+    }
+    options = SimOptions(mode=mode, **fields)
     try:
         Simulator(load_map(options.map), options.sim_config())
     except MapError as exc:
