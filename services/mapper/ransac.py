@@ -3,7 +3,9 @@ merging, incremental so that adding a batch of points is cheap.
 
 ``LineMap.add(xy)`` first gives each new point to an existing line it lies on (within ``tol`` of
 the line and ``gap`` of its ends), which updates that line's moments and extent in O(1). Points
-on no line wait in a pool; when ``trigger`` new ones have gathered, RANSAC runs on the pool only:
+on no line wait in a pool; when ``trigger`` new ones (and at least ``grow`` times the pool) have
+gathered, RANSAC runs on the pool only (the newest ``pool_max`` points; older unexplained points
+stay in the map but stop being line candidates):
 hypotheses through a random point and a random neighbour (within ``reach``) are scored on a
 subsample, the best one's inliers are refit by total least squares (PCA, so vertical walls are
 as good as horizontal ones), split where consecutive inliers are more than ``gap`` apart, and
@@ -130,6 +132,8 @@ class LineMap:
         min_density: float = 3.0,
         contrast: float = 3.0,
         trigger: int = 40,
+        grow: float = 0.05,
+        pool_max: int = 20000,
         seed: int = 0,
     ):
         self.tol, self.gap, self.min_points, self.min_length = tol, gap, min_points, min_length
@@ -140,11 +144,13 @@ class LineMap:
             sample,
         )
         self.trigger, self.min_density, self.contrast = trigger, min_density, contrast
+        self.grow, self.pool_max = grow, pool_max
         self.rng = np.random.default_rng(seed)
         self.lines: list[Line] = []
         self._xy = np.empty((1024, 2))
         self._count = 0
         self._pool = np.empty((0, 2))
+        self._fresh: list[np.ndarray] = []  # pool points not yet stacked onto _pool
         self._pool_new = 0
 
     @property
@@ -154,7 +160,7 @@ class LineMap:
 
     @property
     def pool_size(self) -> int:
-        return len(self._pool)
+        return len(self._pool) + self._pool_new
 
     def segments(self) -> np.ndarray:
         """The lines as (L, 4) ``[x1, y1, x2, y2]`` rows, m."""
@@ -173,12 +179,16 @@ class LineMap:
         if len(pts) and self.lines:
             pts, changed = self._assign(pts)
         if len(pts):
-            self._pool = np.vstack((self._pool, pts))
+            self._fresh.append(pts)
             self._pool_new += len(pts)
-        run = self._pool_new >= self.trigger if extract is None else extract
-        if run and len(self._pool) >= self.min_points:
-            self._pool_new = 0
-            changed |= self._extract()
+        due = max(self.trigger, self.grow * len(self._pool))  # amortised O(1) per point
+        run = self._pool_new >= due if extract is None else extract
+        if run:
+            pool = np.vstack((self._pool, *self._fresh))
+            self._pool = pool if extract else pool[-self.pool_max :]  # full runs keep all
+            self._fresh, self._pool_new = [], 0
+            if len(self._pool) >= self.min_points:
+                changed |= self._extract()
         return changed
 
     def _store(self, pts: np.ndarray) -> None:
