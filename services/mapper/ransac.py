@@ -221,10 +221,14 @@ class LineMap:
         best = off.argmin(axis=1)
         hit = np.isfinite(off[np.arange(len(pts)), best])
         touched = np.unique(best[hit])
+        grown = []
         for k in touched:
-            self.lines[k].absorb(pts[hit & (best == k)])
-        if len(touched):
-            self._merge_pass([self.lines[k] for k in touched])
+            line = self.lines[k]
+            before = line.length
+            line.absorb(pts[hit & (best == k)])
+            if line.length > before + 0.01:  # only a longer line can reach a new neighbour
+                grown.append(line)
+        self._merge_pass(grown)
         return pts[~hit], bool(len(touched))
 
     def _extract(self) -> bool:
