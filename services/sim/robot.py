@@ -139,10 +139,9 @@ class Robot:
         """True when there is no command or the newest is ``watchdog`` s old at sim time ``t``."""
         return self.cmd_t is None or t - self.cmd_t >= watchdog - 1e-9
 
-    def drive(self, h: float, stale: bool) -> None:
-        """Ramp toward the command (to a stop when ``stale``) and set the body's velocity."""
+    def _ramped(self, a: float, h: float, stale: bool) -> tuple[float, float]:
+        """This sub-step's (v, w): the command's targets reached through the ramps."""
         m = self.model
-        a = self.body.angle
         if stale:
             tv = tw = 0.0
         elif self.target_angle is not None:
@@ -152,6 +151,12 @@ class Robot:
             tv, tw = self.target_v, self.target_w
         v = self.v if self.v == tv else ramp(self.v, tv, m.trans_accel, m.trans_decel, h)
         w = self.w if self.w == tw else ramp(self.w, tw, m.rot_accel, m.rot_decel, h)
+        return v, w
+
+    def drive(self, h: float, stale: bool) -> None:
+        """Ramp toward the command (to a stop when ``stale``) and set the body's velocity."""
+        a = self.body.angle
+        v, w = self._ramped(a, h, stale)
         if v != self.v or w != 0.0 or self._moved:
             mid = a + w * h / 2.0  # heading at mid sub-step: the path follows the arc
             self.body.velocity = (v * math.cos(mid), v * math.sin(mid))
@@ -159,6 +164,22 @@ class Robot:
         if w != self.w or w != 0.0:
             self.body.angular_velocity = w
         self.v, self.w = v, w
+
+    def coast(self, h: float, substeps: int, stale: bool) -> None:
+        """A whole tick far from every obstacle: the same ramps and integration as ``drive``
+        plus a pymunk step (p += v h, a += w h), done here without pymunk, which is faster."""
+        p = self.body.position
+        x, y, a = p.x, p.y, self.body.angle
+        for _ in range(substeps):
+            v, w = self._ramped(a, h, stale)
+            mid = a + w * h / 2.0
+            x += v * math.cos(mid) * h
+            y += v * math.sin(mid) * h
+            a += w * h
+            self.v, self.w = v, w
+        self.body.position = (x, y)
+        self.body.angle = a
+        self._moved = True
 
     def settle(self) -> None:
         """After a sub-step: any contact marks ``collided``; pushing into one stops dead + stall."""

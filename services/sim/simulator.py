@@ -25,6 +25,9 @@ from services.sim.world import WALL, World
 COLLISION_SLOP = 0.001
 """m: overlap pymunk tolerates; a resting contact keeps reporting, so the stall flag holds."""
 
+FREE_MARGIN = 0.05
+"""m: extra clearance demanded before a tick skips pymunk (see ``Simulator.step``)."""
+
 
 @dataclass
 class SimConfig:
@@ -107,12 +110,18 @@ class Simulator:
         for r in robots:
             r.stall = r.collided = False
         stale = [r.stale(self.t, cfg.watchdog) for r in robots]
-        for _ in range(cfg.substeps):
+        # Bodies can close by at most 2 * max_vel * dt in a tick: if every robot is further
+        # than that from everything, nothing can touch and pymunk has nothing to do.
+        if self._clearance.min() > 2.0 * self.model.max_vel * cfg.dt + FREE_MARGIN:
             for r, old in zip(robots, stale, strict=True):
-                r.drive(h, old)
-            self.space.step(h)
-            for r in robots:
-                r.settle()
+                r.coast(h, cfg.substeps, old)
+        else:
+            for _ in range(cfg.substeps):
+                for r, old in zip(robots, stale, strict=True):
+                    r.drive(h, old)
+                self.space.step(h)
+                for r in robots:
+                    r.settle()
         for r, (x0, y0, a0) in zip(robots, before, strict=True):
             x1, y1, a1 = r.pose
             mid = (a0 + a1) / 2.0
@@ -235,7 +244,7 @@ class Simulator:
 def _on_wall(arbiter: pymunk.Arbiter, space, data) -> None:
     """pymunk contact callback: note the normal (pointing into the wall) on the robot."""
     a, b = arbiter.shapes
-    n = arbiter.contact_point_set.normal
+    n = arbiter.normal
     if a.collision_type == ROBOT:
         a.robot.contacts.append((n.x, n.y))
     else:
@@ -244,6 +253,6 @@ def _on_wall(arbiter: pymunk.Arbiter, space, data) -> None:
 
 def _on_robot(arbiter: pymunk.Arbiter, space, data) -> None:
     a, b = arbiter.shapes
-    n = arbiter.contact_point_set.normal
+    n = arbiter.normal
     a.robot.contacts.append((n.x, n.y))
     b.robot.contacts.append((-n.x, -n.y))
