@@ -72,8 +72,9 @@ def services(router, tmp_path, request):
     s = Services(router, tmp_path)
     yield s
     s.stop_all()
-    if request.node.rep_call.failed if hasattr(request.node, "rep_call") else False:
-        print(s.logs())
+    report = getattr(request.node, "rep_call", None)
+    if report is not None and report.failed:
+        print(s.logs())  # pytest shows it under the failing test
 
 
 @pytest.hookimpl(hookwrapper=True)
