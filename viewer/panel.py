@@ -7,6 +7,7 @@ thread pool and call ``viewer.actions``.
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 
@@ -16,6 +17,8 @@ import viser
 from viewer.actions import Actions, map_file, registered_behaviours, render_png
 from viewer.scene import LAYERS, Scene
 from viewer.state import Snapshot
+
+log = logging.getLogger("brooks.viewer")
 
 PLOT_PERIOD = 1.0
 """s (wall) between plot updates: each re-sends the whole minute shown."""
@@ -163,14 +166,26 @@ class Panel:
         snap = self.state.snapshot()
         r = snap.robots.get(self.robot_dd.value)
         if r is None or event.client is None:
+            log.warning("save map: no robot %r or no client", self.robot_dd.value)
             return
         points, lines = r.points[: r.n_points], r.lines
         name = f"{snap.world.name if snap.world else 'map'}-{r.robot}"
         if kind == "png":
             walls = snap.world.walls if snap.world else []
-            event.client.send_file_download(f"{name}.png", render_png(points, lines, walls))
+            event.client.send_file_download(
+                f"{name}.png", render_png(points, lines, walls), save_immediately=True
+            )
         else:
-            event.client.send_file_download(f"{name}.map", map_file(name, points, lines))
+            event.client.send_file_download(
+                f"{name}.map", map_file(name, points, lines), save_immediately=True
+            )
+        log.info(
+            "sent %s.%s (%d points) to client %d",
+            name,
+            kind,
+            len(points) // 2,
+            event.client.client_id,
+        )
 
     def _set(self, handle, text: str) -> None:
         """Write ``text`` to a markdown handle only when it changed."""

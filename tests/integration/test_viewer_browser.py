@@ -9,9 +9,12 @@ from __future__ import annotations
 
 import re
 import time
+from pathlib import Path
 
 import pytest
+from PIL import Image
 
+from brooks.mapfile import parse_map
 from brooks.procs import Child, free_port
 from tests.conftest import wait_for
 from viewer import scene
@@ -73,6 +76,19 @@ def test_dashboard_shows_stack_kills_behaviour_and_draws(router, services, tmp_p
                 timeout=20_000,
             )
             assert "kill wander: ok" in page.inner_text("body")
+            # pause and resume the simulation from the panel
+            page.get_by_role("button", name="pause sim").click()
+            page.wait_for_selector("text=/· paused ·/", timeout=10_000)
+            page.get_by_role("button", name="resume sim").click()
+            page.wait_for_selector("text=/· running ·/", timeout=10_000)
+            # both map downloads
+            with page.expect_download(timeout=30_000) as dl:
+                page.get_by_role("button", name="save map .map").click()
+            saved = parse_map(Path(dl.value.path()).read_text(), "saved.map")
+            with page.expect_download(timeout=30_000) as dl:
+                page.get_by_role("button", name="save map PNG").click()
+            image = Image.open(dl.value.path())
+            png_name = dl.value.suggested_filename
             page.add_style_tag(content=HIDE_NOTICES)
             time.sleep(2.0)  # a few renders in software GL
             png = page.screenshot()
@@ -89,3 +105,5 @@ def test_dashboard_shows_stack_kills_behaviour_and_draws(router, services, tmp_p
     assert walls > 500, f"wall pixels {walls}"
     assert robot > 50, f"robot pixels {robot}"
     assert points > 10, f"map point pixels {points}"
+    assert len(saved.points) > 0 and png_name.endswith(".png")
+    assert image.format == "PNG" and image.width > 100
