@@ -128,3 +128,17 @@ def test_robots_collide_with_each_other():
         s.step([Command(robot="r0", tick=s.tick, t=s.t, v=0.3)])
     assert s.truth("r0").collided and s.odom("r0").stall
     assert s.truth("r0").clearance == pytest.approx(0.0, abs=0.01)
+
+
+def test_free_space_shortcut_matches_pymunk(monkeypatch):
+    def final_pose():
+        s = sim(start=(-3.0, 0.0, 0.0))
+        drive(s, 20, v=0.4, rot_vel=0.5)
+        drive(s, 10, v=0.2, heading=-1.0)
+        return s.truth("r0")
+
+    fast = final_pose()
+    monkeypatch.setattr("services.sim.simulator.FREE_MARGIN", 1e9)  # always step pymunk
+    slow = final_pose()
+    assert (fast.x, fast.y, fast.theta) == pytest.approx((slow.x, slow.y, slow.theta), abs=1e-9)
+    assert fast.x != -3.0
