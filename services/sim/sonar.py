@@ -78,39 +78,71 @@ def cast_segments(o: np.ndarray, d: np.ndarray, seg: np.ndarray) -> tuple[np.nda
 def cast_circles(
     o: np.ndarray,
     d: np.ndarray,
-    ray_owner: np.ndarray,
+    ray: np.ndarray,
+    circle: np.ndarray,
     centres: np.ndarray,
     radii: np.ndarray,
-    owner: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Nearest hit of rays on circles (C, 2) of ``radii``; a ray ignores its own robot's circle.
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Nearest hit of rays (origins ``o``, unit directions ``d``, (R, 2)) on circles (C, 2).
 
-    Rays starting inside a circle ignore it. Returns (range m, cos of incidence, circle index).
+    Only the candidate pairs ``(ray[i], circle[i])`` are tried; a ray starting inside a circle
+    ignores it. Returns per ray (range m, cos of incidence, circle index), inf where no hit.
     """
     r = len(o)
     best_t = np.full(r, np.inf)
     best_c = np.ones(r)
     best_k = np.zeros(r, dtype=int)
-    if len(centres) == 0 or r == 0:
+    if len(ray) == 0:
         return best_t, best_c, best_k
-    cx, cy, r2 = centres[:, 0], centres[:, 1], radii * radii
-    step = max(1, CHUNK // len(centres))
-    for i in range(0, r, step):
-        fx, fy = o[i : i + step, 0:1] - cx, o[i : i + step, 1:2] - cy
-        dx, dy = d[i : i + step, 0:1], d[i : i + step, 1:2]
-        b = fx * dx + fy * dy
-        c = fx * fx + fy * fy - r2
-        disc = b * b - c
-        sq = np.sqrt(np.maximum(disc, 0.0))
-        t = -b - sq
-        ok = (disc >= 0.0) & (c > 0.0) & (t > 0.0) & (owner != ray_owner[i : i + step, None])
-        t = np.where(ok, t, np.inf)
-        k = np.argmin(t, axis=1)
-        rows = np.arange(len(k))
-        best_t[i : i + step] = t[rows, k]
-        best_c[i : i + step] = sq[rows, k] / radii[k]
-        best_k[i : i + step] = k
+    f = o[ray] - centres[circle]
+    dd = d[ray]
+    b = f[:, 0] * dd[:, 0] + f[:, 1] * dd[:, 1]
+    c = f[:, 0] * f[:, 0] + f[:, 1] * f[:, 1] - radii[circle] ** 2
+    disc = b * b - c
+    sq = np.sqrt(np.maximum(disc, 0.0))
+    t = -b - sq
+    ok = (disc >= 0.0) & (c > 0.0) & (t > 0.0)
+    ray, circle, t, sq = ray[ok], circle[ok], t[ok], sq[ok]
+    np.minimum.at(best_t, ray, t)
+    win = t == best_t[ray]  # the nearest pair of each ray (ties: either, deterministically)
+    best_c[ray[win]] = sq[win] / radii[circle[win]]
+    best_k[ray[win]] = circle[win]
     return best_t, best_c, best_k
+
+
+def cone_pairs(
+    origins: np.ndarray,
+    axes: np.ndarray,
+    half: float,
+    group_owner: np.ndarray,
+    centres: np.ndarray,
+    radii: np.ndarray,
+    owner: np.ndarray,
+    reach: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Candidate (transducer, circle) pairs: the circle is within ``reach`` m of the transducer
+    at ``origins`` (G, 2), overlaps its beam (axis angle ``axes`` (G,) +- ``half`` rad) and is
+    not the transducer's own robot. An exact superset of the pairs any ray of the beam can hit.
+    """
+    gs, cs = [], []
+    ux, uy = np.cos(axes), np.sin(axes)
+    ch, sh = math.cos(half), math.sin(half)
+    r2, far = radii * radii, (reach + radii) ** 2
+    step = max(1, CHUNK // max(1, len(centres)))
+    for i in range(0, len(origins), step):
+        vx = centres[None, :, 0] - origins[i : i + step, 0:1]
+        vy = centres[None, :, 1] - origins[i : i + step, 1:2]
+        d2 = vx * vx + vy * vy
+        along = vx * ux[i : i + step, None] + vy * uy[i : i + step, None]
+        # angle(axis, centre) <= half + asin(r / d)
+        #   <=>  along >= cos(half) sqrt(d2 - r2) - sin(half) r   (no trigonometry per pair)
+        edge = ch * np.sqrt(np.maximum(d2 - r2, 0.0)) - sh * radii
+        ok = (d2 > r2) & (d2 <= far) & (along >= edge - 1e-9)
+        ok &= owner[None, :] != group_owner[i : i + step, None]
+        g, c = np.nonzero(ok)
+        gs.append(g + i)
+        cs.append(c)
+    return np.concatenate(gs), np.concatenate(cs)
 
 
 class SonarModel:
@@ -129,6 +161,8 @@ class SonarModel:
         self._ry = np.repeat(ring[:, 1], self.k)
         self._ang = (ring[:, 2:3] + offsets[None, :]).ravel()
         self._cos_max = math.cos(params.max_incidence)
+        self._axis = ring[:, 2]
+        self._half = float(np.abs(offsets).max())
 
     def rays(self, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Ray origins and unit directions, (N*T*K, 2) each, for robots at ``poses`` (N, 3)."""
@@ -142,6 +176,10 @@ class SonarModel:
         d[:, 0] = np.cos(ang)
         d[:, 1] = np.sin(ang)
         return o, d
+
+    def axes(self, poses: np.ndarray) -> np.ndarray:
+        """World angle of every transducer axis, (N*T,), rad."""
+        return (poses[:, 2:3] + self._axis[None, :]).ravel()
 
     def ranges(
         self,
@@ -168,8 +206,18 @@ class SonarModel:
                 centres = np.concatenate([centres, near])
                 rad = np.concatenate([rad, np.full(len(near), point_radius)])
                 owner = np.concatenate([owner, np.full(len(near), -1)])
-            ray_owner = np.repeat(np.arange(n), nt * k)
-            t_c, c_c, k_c = cast_circles(o, d, ray_owner, centres, rad, owner)
+            g, c = cone_pairs(
+                o[::k],
+                self.axes(poses),
+                self._half,
+                np.repeat(np.arange(n), nt),
+                centres,
+                rad,
+                owner,
+                params.max_range,
+            )
+            ray = (g[:, None] * k + np.arange(k)[None, :]).ravel()
+            t_c, c_c, k_c = cast_circles(o, d, ray, np.repeat(c, k), centres, rad)
             closer = t_c < best
             best = np.where(closer, t_c, best)
             cos_inc = np.where(closer, c_c, cos_inc)

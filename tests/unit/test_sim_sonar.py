@@ -8,7 +8,7 @@ import pytest
 from brooks.mapfile import MapData
 from brooks.robots import SONAR_RING
 from services.sim.simulator import SimConfig, Simulator
-from services.sim.sonar import SonarModel, SonarParams, cast_circles, cast_segments
+from services.sim.sonar import SonarModel, SonarParams, cast_circles, cast_segments, cone_pairs
 
 BOX = MapData("box", lines=[(1, -5, 1, 5), (-5, -5, -5, 5), (-5, 5, 1, 5), (-5, -5, 1, -5)])
 FRONT = (3, 4)  # transducers at x = 0.166 m, +-10 degrees
@@ -70,13 +70,40 @@ def test_cast_helpers_on_simple_geometry():
     t, c = cast_segments(o, d, np.array([[2.0, -1.0, 2.0, 1.0]]))
     assert t[0] == pytest.approx(2.0) and c[0] == pytest.approx(1.0)
     t, c, k = cast_circles(
-        o, d, np.array([0]), np.array([[3.0, 0.0]]), np.array([0.5]), np.array([1])
+        o, d, np.array([0]), np.array([0]), np.array([[3.0, 0.0]]), np.array([0.5])
     )
-    assert t[0] == pytest.approx(2.5) and c[0] == pytest.approx(1.0)
+    assert t[0] == pytest.approx(2.5) and c[0] == pytest.approx(1.0) and k[0] == 0
     t, _, _ = cast_circles(
-        o, d, np.array([0]), np.array([[3.0, 0.0]]), np.array([0.5]), np.array([0])
-    )  # a ray ignores its own robot
+        o, d, np.array([0]), np.array([0]), np.array([[0.2, 0.0]]), np.array([0.5])
+    )  # a ray starting inside a circle ignores it
     assert t[0] == math.inf
+
+
+def test_cone_pairs_keep_every_pair_a_ray_can_hit():
+    rng = np.random.default_rng(0)
+    m = SonarModel(SONAR_RING, SonarParams())
+    poses = np.column_stack([rng.uniform(0, 6, 30), rng.uniform(0, 6, 30), rng.uniform(-3, 3, 30)])
+    radii = np.full(30, 0.3)
+    o, d = m.rays(poses)
+    g, c = cone_pairs(
+        o[::5],
+        m.axes(poses),
+        m._half,
+        np.repeat(np.arange(30), 16),
+        poses[:, :2],
+        radii,
+        np.arange(30),
+        5.0,
+    )
+    assert len(g) < 30 * 30 * 16 / 3  # the cull does cut most pairs
+    # brute force: every (ray, circle) pair that intersects must be among the candidates
+    everything = np.arange(len(o) * 30)
+    ray, circle = everything // 30, everything % 30
+    keep = circle != ray // (16 * 5)
+    t, _, k = cast_circles(o, d, ray[keep], circle[keep], poses[:, :2], radii)
+    hit = np.nonzero(t <= 5.0)[0]
+    candidates = set(zip(g.tolist(), c.tolist(), strict=True))
+    assert hit.size and all((r // 5, k[r]) in candidates for r in hit)
 
 
 def test_model_lays_out_rays_across_the_cone():
