@@ -76,15 +76,23 @@ def behaviour_text(r) -> str:
     return "\n".join(rows)
 
 
+def _finite_rows(a: np.ndarray) -> np.ndarray:
+    """Rows with every value finite, at least two (uPlot's auto range breaks on NaN)."""
+    a = a[np.isfinite(a).all(axis=1)]
+    if len(a) >= 2:
+        return a
+    return np.array([[0.0] + [0.0] * (a.shape[1] - 1), [1.0] + [0.0] * (a.shape[1] - 1)])
+
+
 def plot_arrays(r) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:
-    """((t, follow error), (t, min sonar, clearance)) over the last minute, NaN for gaps."""
-    if r is None or not r.plot:
-        z = np.zeros(1)
-        return (z, z), (z, z, z)
-    a = np.asarray(r.plot, dtype=np.float64)
+    """((t, follow error), (t, min sonar, clearance)) over the last minute, thinned to
+    PLOT_POINTS; samples without a value (no edge within FOLLOW_RANGE, no sonar yet) are left
+    out, so the line joins across them."""
+    a = np.asarray(r.plot if r is not None else [], dtype=np.float64).reshape(-1, 4)
     a = a[:: max(1, math.ceil(len(a) / PLOT_POINTS))]  # thin to bound the bytes per update
-    t = a[:, 0]
-    return (t, a[:, 1]), (t, a[:, 2], a[:, 3])
+    e = _finite_rows(a[:, :2])
+    n = _finite_rows(a[:, [0, 2, 3]])
+    return (e[:, 0], e[:, 1]), (n[:, 0], n[:, 1], n[:, 2])
 
 
 class Panel:
@@ -117,9 +125,11 @@ class Panel:
             )
         with gui.add_folder("Plots"):
             (e, n) = plot_arrays(None)
+            scales = {"x": {"time": False, "auto": True}, "y": {"auto": True}}
             self.err_plot = gui.add_uplot(
                 e,
-                ({"label": "t (s)"}, {"label": "follow error (m)", "stroke": "blue"}),
+                ({"label": "t (s)"}, {"label": "follow error (m)", "stroke": "blue", "width": 2}),
+                scales=scales,
                 title="follow error (m)",
                 aspect=2.0,
             )
@@ -127,9 +137,10 @@ class Panel:
                 n,
                 (
                     {"label": "t (s)"},
-                    {"label": "min sonar (m)", "stroke": "red"},
-                    {"label": "clearance (m)", "stroke": "green"},
+                    {"label": "min sonar (m)", "stroke": "red", "width": 2},
+                    {"label": "clearance (m)", "stroke": "green", "width": 2},
                 ),
+                scales=scales,
                 title="nearest obstacle (m)",
                 aspect=2.0,
             )
@@ -206,7 +217,7 @@ class Panel:
         if r is not None:
             self._behaviour_controls(r)
         now = time.monotonic()
-        if now - self._plot_sent >= PLOT_PERIOD and r is not None and r.plot:
+        if now - self._plot_sent >= PLOT_PERIOD and r is not None and len(r.plot) >= 2:
             self._plot_sent = now
             e, n = plot_arrays(r)
             self.err_plot.data = e

@@ -69,6 +69,13 @@ def test_dashboard_shows_stack_kills_behaviour_and_draws(router, services, tmp_p
             page.wait_for_function(
                 "() => /map ([1-9][0-9]*) points/.test(document.body.innerText)", timeout=60_000
             )
+            # both live plots hold finite data (uPlot's test hook in viser's client)
+            lengths = page.evaluate(
+                """() => Object.values(window.__viserTestpoints?.uplots ?? {}).map(
+                       u => u.chart.data.every(s => Array.from(s).every(Number.isFinite))
+                            ? u.chart.data[0].length : -1)"""
+            )
+            assert len(lengths) == 2 and min(lengths) >= 2, lengths
             page.get_by_role("button", name="kill wander").click()
             page.wait_for_function(
                 """() => [...document.querySelectorAll('tr')].some(

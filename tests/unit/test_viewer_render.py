@@ -122,3 +122,14 @@ def test_bad_cli_arguments_exit_2(argv):
     with pytest.raises(SystemExit) as exc:
         cli(argv)
     assert exc.value.code == 2
+
+
+def test_plot_arrays_leave_out_nan_and_thin_to_plot_points():
+    r = RobotState("r0")
+    r.plot.extend((k * 0.2, math.nan if k % 2 else 0.1, 1.0, 0.5) for k in range(300))
+    (t, err), (t2, sonar, clear) = panel.plot_arrays(r)
+    assert np.isfinite(err).all() and np.isfinite(t).all()
+    assert len(t2) <= panel.PLOT_POINTS and len(t2) >= panel.PLOT_POINTS - 1
+    assert (np.diff(t2) > 0).all()
+    empty = panel.plot_arrays(None)
+    assert all(len(a) == 2 for a in empty[0] + empty[1])  # uPlot needs two points
