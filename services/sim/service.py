@@ -9,60 +9,23 @@ paused and steps when every robot with a live controller has answered the tick, 
 
 from __future__ import annotations
 
-import argparse
 import logging
-import math
 import signal
 import threading
 import time
-from dataclasses import dataclass
 
 from brooks import bus as busmod
 from brooks.codec import DecodeError, decode, encode
 from brooks.logs import setup_logging
 from brooks.mapfile import MapError, load_map
 from brooks.messages import Clock, Command, Reply, SimControl
-from brooks.robots import MODELS
-from services.sim.simulator import SimConfig, Simulator
-from services.sim.sonar import SonarParams
+from services.sim.options import SimOptions, parser, split_mode
+from services.sim.simulator import Simulator
 
 log = logging.getLogger("brooks.sim")
 
 POLL = 0.005
 """s: longest wait between looks at the control queue and the stop event."""
-
-
-@dataclass
-class SimOptions:
-    """The service's settings; the CLI flags map one to one (docs/simulator.md)."""
-
-    map: str = "arena"
-    model: str = "peoplebot"
-    robots: int = 1
-    seed: int = 0
-    mode: str = "realtime"  # or "lockstep"
-    speed: float = 1.0  # real-time factor
-    dt: float = 0.1  # s
-    substeps: int = 10
-    lockstep_timeout: float = 2.0  # s wall
-    watchdog: float = 0.5  # s sim time
-    sonar: str = "cone"  # or "ray"
-    odom_error: float | None = None  # fraction; None: the model's
-    start: tuple[float, float, float] | None = None  # r0 pose, m m rad
-    ticks: int = 0  # stop after this many ticks; 0: run until stopped
-
-    def sim_config(self) -> SimConfig:
-        return SimConfig(
-            model=self.model,
-            robots=self.robots,
-            seed=self.seed,
-            dt=self.dt,
-            substeps=self.substeps,
-            watchdog=self.watchdog,
-            odom_error=self.odom_error,
-            start=self.start,
-            sonar=SonarParams(mode=self.sonar),
-        )
 
 
 class SimService:
@@ -290,107 +253,6 @@ def _run_lockstep(svc: SimService, stop: threading.Event) -> None:
         item = svc.inbox.get(timeout=POLL)
         if item is not None:
             svc.take(item)
-
-
-def _start(text: str) -> tuple[float, float, float]:
-    parts = text.split(",")
-    try:
-        values = tuple(float(p) for p in parts)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r}: expected X,Y,THETA numbers") from None
-    if len(values) != 3 or not all(math.isfinite(v) for v in values):
-        raise argparse.ArgumentTypeError(f"{text!r}: expected X,Y,THETA (m, m, rad)")
-    return values
-
-
-def _positive(kind):
-    def parse(text: str):
-        try:
-            value = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-        if not (value > 0 and math.isfinite(value)):
-            raise argparse.ArgumentTypeError(f"{text!r} must be > 0")
-        return value
-
-    return parse
-
-
-def _fraction(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not 0.0 <= value < 1.0:
-        raise argparse.ArgumentTypeError(f"{text!r} must be in [0, 1)")
-    return value
-
-
-def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="brooks sim",
-        description=__doc__.split("\n")[0],
-        epilog="--mode realtime|lockstep picks the sim's timing (default realtime); "
-        "--mode client|peer|router stays the Zenoh mode.",
-    )
-    d = SimOptions()
-    p.add_argument("--map", default=d.map, help="built-in arena, octagon, square or a .map path")
-    p.add_argument("--model", choices=sorted(MODELS), default=d.model)
-    p.add_argument("--robots", type=_positive(int), default=d.robots)
-    p.add_argument("--seed", type=int, default=d.seed)
-    p.add_argument("--speed", type=_positive(float), default=d.speed, help="real-time factor")
-    p.add_argument("--dt", type=_positive(float), default=d.dt, help="control period, s")
-    p.add_argument("--substeps", type=_positive(int), default=d.substeps)
-    p.add_argument(
-        "--lockstep-timeout",
-        type=_positive(float),
-        default=d.lockstep_timeout,
-        help="s (wall) to wait for controllers each tick",
-    )
-    p.add_argument(
-        "--watchdog",
-        type=_positive(float),
-        default=d.watchdog,
-        help="s (sim) after which a command is stale and the robot stops",
-    )
-    p.add_argument("--sonar", choices=["cone", "ray"], default=d.sonar)
-    p.add_argument(
-        "--odom-error",
-        type=_fraction,
-        default=None,
-        help="uniform +- fraction of each tick's distance and turn (default: model's)",
-    )
-    p.add_argument(
-        "--start",
-        type=_start,
-        default=None,
-        metavar="X,Y,THETA",
-        help="r0's start pose, m, m, rad (default: the map's RobotHome)",
-    )
-    p.add_argument("--ticks", type=int, default=0, help="stop after N ticks (0: forever)")
-    p.add_argument("--log-level", default="INFO")
-    busmod.add_bus_args(p)
-    return p
-
-
-SIM_MODES = ("realtime", "lockstep")
-
-
-def split_mode(argv: list[str]) -> tuple[str, list[str]]:
-    """Take ``--mode realtime|lockstep`` out of ``argv``: the bus flags own ``--mode`` for Zenoh's
-    client/peer/router, and callers pass both (the last sim mode given wins)."""
-    mode, rest, i = SimOptions.mode, [], 0
-    while i < len(argv):
-        arg = argv[i]
-        if arg == "--mode" and i + 1 < len(argv) and argv[i + 1] in SIM_MODES:
-            mode, i = argv[i + 1], i + 2
-            continue
-        if arg.startswith("--mode=") and arg[7:] in SIM_MODES:
-            mode, i = arg[7:], i + 1
-            continue
-        rest.append(arg)
-        i += 1
-    return mode, rest
 
 
 def cli(argv: list[str]) -> int:

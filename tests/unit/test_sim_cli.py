@@ -4,7 +4,8 @@ import pytest
 
 from brooks.mapfile import load_map
 from brooks.messages import Command
-from services.sim.service import cli, split_mode
+from services.sim.options import split_mode
+from services.sim.service import cli
 from services.sim.simulator import SimConfig, Simulator
 
 
