@@ -44,7 +44,7 @@ class BusConfig:
 
     def to_args(self) -> list[str]:
         """The CLI flags that recreate this config in a child process."""
-        args = ["--mode", self.mode, "--namespace", self.namespace]
+        args = ["--zenoh-mode", self.mode, "--namespace", self.namespace]
         for e in self.connect:
             args += ["--connect", e]
         for e in self.listen:
@@ -67,7 +67,12 @@ def add_bus_args(parser: argparse.ArgumentParser) -> None:
         help=f"router endpoint (default tcp/127.0.0.1:{DEFAULT_PORT})",
     )
     g.add_argument("--listen", action="append", default=None, metavar="ENDPOINT")
-    g.add_argument("--mode", choices=["client", "peer", "router"], default="client")
+    g.add_argument(
+        "--zenoh-mode",
+        choices=["client", "peer", "router"],
+        default="client",
+        help="Zenoh session mode (default client)",
+    )
     g.add_argument("--namespace", default=DEFAULT_NAMESPACE, help="key prefix (default brooks)")
     g.add_argument("--multicast", action="store_true", help="enable multicast scouting")
     g.add_argument(
@@ -89,11 +94,11 @@ def bus_from_args(args: argparse.Namespace, parser: argparse.ArgumentParser) -> 
         parser.error(str(exc))
     connect = args.connect
     if connect is None:
-        connect = [] if args.mode == "router" else [f"tcp/127.0.0.1:{DEFAULT_PORT}"]
+        connect = [] if args.zenoh_mode == "router" else [f"tcp/127.0.0.1:{DEFAULT_PORT}"]
     return BusConfig(
         connect=connect,
         listen=args.listen or [],
-        mode=args.mode,
+        mode=args.zenoh_mode,
         namespace=args.namespace,
         multicast=args.multicast,
         overrides=overrides,

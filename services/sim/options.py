@@ -1,8 +1,4 @@
-"""The simulator service's settings and its command-line flags (docs/simulator.md).
-
-``--mode realtime|lockstep`` shares its name with the Zenoh flags' ``--mode client|peer|router``;
-``split_mode`` takes the simulator's values out before argparse sees the rest.
-"""
+"""The simulator service's settings and its command-line flags (docs/simulator.md)."""
 
 from __future__ import annotations
 
@@ -14,6 +10,8 @@ from brooks import bus as busmod
 from brooks.robots import MODELS
 from services.sim.simulator import SimConfig
 from services.sim.sonar import SonarParams
+
+SIM_MODES = ("realtime", "lockstep")
 
 
 @dataclass
@@ -87,14 +85,13 @@ def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="brooks sim",
         description="The Brooks simulator service (docs/simulator.md).",
-        epilog="--mode realtime|lockstep picks the sim's timing (default realtime); "
-        "--mode client|peer|router stays the Zenoh mode.",
     )
     d = SimOptions()
     p.add_argument("--map", default=d.map, help="built-in arena, octagon, square or a .map path")
     p.add_argument("--model", choices=sorted(MODELS), default=d.model)
     p.add_argument("--robots", type=_positive(int), default=d.robots)
     p.add_argument("--seed", type=int, default=d.seed)
+    p.add_argument("--mode", choices=SIM_MODES, default=d.mode, help="clock mode")
     p.add_argument("--speed", type=_positive(float), default=d.speed, help="real-time factor")
     p.add_argument("--dt", type=_positive(float), default=d.dt, help="control period, s")
     p.add_argument("--substeps", type=_positive(int), default=d.substeps)
@@ -128,23 +125,3 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--log-level", default="INFO")
     busmod.add_bus_args(p)
     return p
-
-
-SIM_MODES = ("realtime", "lockstep")
-
-
-def split_mode(argv: list[str]) -> tuple[str, list[str]]:
-    """Take ``--mode realtime|lockstep`` out of ``argv``: the bus flags own ``--mode`` for Zenoh's
-    client/peer/router, and callers pass both (the last sim mode given wins)."""
-    mode, rest, i = SimOptions.mode, [], 0
-    while i < len(argv):
-        arg = argv[i]
-        if arg == "--mode" and i + 1 < len(argv) and argv[i + 1] in SIM_MODES:
-            mode, i = argv[i + 1], i + 2
-            continue
-        if arg.startswith("--mode=") and arg[7:] in SIM_MODES:
-            mode, i = arg[7:], i + 1
-            continue
-        rest.append(arg)
-        i += 1
-    return mode, rest

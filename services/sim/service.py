@@ -19,7 +19,7 @@ from brooks.codec import DecodeError, decode, encode
 from brooks.logs import setup_logging
 from brooks.mapfile import MapError, load_map
 from brooks.messages import Clock, Command, Reply, SimControl
-from services.sim.options import SimOptions, parser, split_mode
+from services.sim.options import SimOptions, parser
 from services.sim.simulator import Simulator
 
 log = logging.getLogger("brooks.sim")
@@ -257,15 +257,12 @@ def _run_lockstep(svc: SimService, stop: threading.Event) -> None:
 
 def cli(argv: list[str]) -> int:
     p = parser()
-    mode, argv = split_mode(list(argv))
     args = p.parse_args(argv)
     bus = busmod.bus_from_args(args, p)
     if args.ticks < 0:
         p.error("--ticks must be >= 0")
-    fields = {
-        k: v for k, v in vars(args).items() if k in SimOptions.__annotations__ and k != "mode"
-    }
-    options = SimOptions(mode=mode, **fields)
+    fields = {k: v for k, v in vars(args).items() if k in SimOptions.__annotations__}
+    options = SimOptions(**fields)
     try:
         Simulator(load_map(options.map), options.sim_config())
     except MapError as exc:

@@ -72,7 +72,12 @@ def resume_when_ready(
     """Wait for the stack, then resume the simulator; True once it accepted."""
     if not wait_ready(session, keys, table, timeout, stop):
         return False
-    reply = sim_control(session, keys, "resume")
+    reply = None
+    for _ in range(20):  # a queryable can lag its process's liveliness token by a moment
+        reply = sim_control(session, keys, "resume", timeout=2.0)
+        if reply is not None:
+            break
+        time.sleep(0.25)
     if reply is None or not reply.ok:
         log.error("simulator did not accept resume: %s", reply)
         return False

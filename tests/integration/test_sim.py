@@ -48,7 +48,10 @@ class Watcher:
 
 
 def control(client, router, op, **kw) -> Reply:
-    (reply,) = bus.request(client, router.keys.sim_control(), SimControl(op=op, **kw), Reply)
+    (reply,) = wait_for(
+        lambda: bus.request(client, router.keys.sim_control(), SimControl(op=op, **kw), Reply),
+        what=f"sim control {op}",
+    )
     return reply
 
 
@@ -183,8 +186,11 @@ def test_real_maps_load_and_start_at_robot_home(router, client, services, name, 
     if not (MAPS / name).exists():
         pytest.skip("shared maps not present")
     start_sim(services, router, client, "--map", str(MAPS / name), "--mode", "lockstep")
-    (info,) = bus.request(client, router.keys.robot_info("r0"), SimControl(op="info"), RobotInfo)
-    (world,) = bus.request(client, router.keys.world(), SimControl(op="world"), WorldInfo)
+    # a queryable can lag its process's liveliness token by a moment: ask until it answers
+    (info,) = wait_for(
+        lambda: bus.request(client, router.keys.robot_info("r0"), None, RobotInfo), what="info"
+    )
+    (world,) = wait_for(lambda: bus.request(client, router.keys.world(), None, WorldInfo))
     x, y, deg = home
     assert (info.start_x, info.start_y) == pytest.approx((x, y))
     assert info.start_theta == pytest.approx(math.radians(deg))

@@ -4,7 +4,7 @@ import pytest
 
 from brooks.mapfile import load_map
 from brooks.messages import Command
-from services.sim.options import split_mode
+from services.sim.options import parser
 from services.sim.service import cli
 from services.sim.simulator import SimConfig, Simulator
 
@@ -33,13 +33,11 @@ def test_bad_flags_exit_2(argv, capsys):
     assert "error" in capsys.readouterr().err
 
 
-def test_sim_mode_and_zenoh_mode_share_the_flag():
-    assert split_mode(["--mode", "lockstep", "--seed", "1", "--mode", "client"]) == (
-        "lockstep",
-        ["--seed", "1", "--mode", "client"],
-    )
-    assert split_mode(["--mode=realtime"]) == ("realtime", [])
-    assert split_mode([]) == ("realtime", [])
+def test_sim_mode_and_zenoh_mode_are_separate_flags():
+    p = parser()
+    args = p.parse_args(["--mode", "lockstep", "--zenoh-mode", "peer"])
+    assert args.mode == "lockstep" and args.zenoh_mode == "peer"
+    assert p.parse_args([]).mode == "realtime"
 
 
 def test_p3dx_model_limits():
