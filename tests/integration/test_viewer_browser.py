@@ -69,6 +69,11 @@ def test_dashboard_shows_stack_kills_behaviour_and_draws(router, services, tmp_p
             page.wait_for_function(
                 "() => /map ([1-9][0-9]*) points/.test(document.body.innerText)", timeout=60_000
             )
+            # a second browser at the same time sees the same live panel
+            other = browser.new_page(viewport={"width": 1000, "height": 700})
+            other.goto(url)
+            other.wait_for_selector("text=/winner: /", timeout=60_000)
+            other.close()
             # both live plots hold finite data (uPlot's test hook in viser's client)
             lengths = page.evaluate(
                 """() => Object.values(window.__viserTestpoints?.uplots ?? {}).map(
