@@ -107,15 +107,7 @@ class Scene:
         self.point_size = point_size
         self.scene.set_up_direction("+z")
         self.layers = {name: self.scene.add_frame(f"/{name}", show_axes=False) for name in LAYERS}
-        self.scene.add_grid(
-            "/grid/g",
-            width=40.0,
-            height=40.0,
-            cell_size=1.0,
-            section_size=5.0,
-            plane="xy",
-            position=(0.0, 0.0, -0.01),
-        )
+        self._grid(-20.0, -20.0, 20.0, 20.0)
         self.robots: dict[str, RobotNodes] = {}
         self.world_name = None
         self.walls: list[float] = []
@@ -140,10 +132,26 @@ class Scene:
                 self._robot(nodes, r)
                 self._map(nodes, r)
 
+    def _grid(self, x0: float, y0: float, x1: float, y1: float) -> None:
+        """A 1 m grid (5 m sections) on whole metres covering [x0, x1] x [y0, y1] plus 2 m."""
+        x0, y0 = math.floor(x0) - 2, math.floor(y0) - 2
+        x1, y1 = math.ceil(x1) + 2, math.ceil(y1) + 2
+        self.scene.add_grid(
+            "/grid/g",
+            width=float(x1 - x0),
+            height=float(y1 - y0),
+            cell_size=1.0,
+            section_size=5.0,
+            plane="xy",
+            position=((x0 + x1) / 2, (y0 + y1) / 2, -0.01),
+        )
+
     def _walls(self, world) -> None:
         self.world_name = world.name
         self.walls = list(world.walls)
         if world.walls:
+            a = np.asarray(world.walls).reshape(-1, 2)
+            self._grid(*a.min(axis=0), *a.max(axis=0))
             self.scene.add_line_segments(
                 "/walls/w", segments(world.walls, 0.01), WALL, thickness=0.06
             )
