@@ -7,11 +7,13 @@ the odometry of its own tick (at most ``PAIR_WINDOW`` ticks, then it is counted 
 from __future__ import annotations
 
 import logging
+import math
 import threading
 from dataclasses import dataclass
 
 from brooks.messages import MapLines, MapPoints, MapSnapshot, Odom, Pose, RobotInfo, Sonar
 from services.mapper.deadreckon import DeadReckoner
+from services.mapper.grid import GridPoints, OccupancyGrid
 from services.mapper.points import PointBatcher
 from services.mapper.ransac import LineMap
 
@@ -30,6 +32,9 @@ class MapperOptions:
     line_every: int = 10  # ticks between MapLines publications (when lines changed)
     midpoint: bool = False  # midpoint-heading dead reckoning instead of the seed's formula
     seed: int = 0  # RANSAC seed
+    grid: bool = True  # points through the cone-model occupancy grid (False: the seed's points)
+    grid_res: float = 0.05  # m, grid cell size
+    grid_cone: float = math.radians(30.0)  # rad, beam width of the grid's sensor model
 
 
 class Mapper:
@@ -47,12 +52,22 @@ class Mapper:
             options.batch,
             options.every,
         )
+        self.gridpts = None
+        if options.grid:
+            self.gridpts = GridPoints(
+                info.sonar_x,
+                info.sonar_y,
+                info.sonar_heading,
+                self.batcher.max_range,
+                OccupancyGrid(res=options.grid_res, cone=options.grid_cone),
+            )
         self.lines = LineMap(seed=options.seed)
         self.lock = threading.Lock()  # the snapshot queryable reads from Zenoh's thread
         self.seq = 0  # next batch number
         self.tick = -1  # newest odometry tick
         self.unpaired = 0  # sweeps dropped for want of odometry
         self.resets = 0
+        self._sweeps = 0  # sonar sweeps seen (grid path; the batcher counts its own)
         self._poses: dict[int, tuple[float, float, float]] = {}
         self._sonar: dict[int, Sonar] = {}
         self._lines_dirty = False
@@ -124,7 +139,15 @@ class Mapper:
 
     def _points(self, sonar: Sonar, pose) -> list[MapPoints]:
         out = []
-        for flat in self.batcher.add(pose, sonar.ranges):
+        if self.gridpts is None:
+            batches = self.batcher.add(pose, sonar.ranges)
+        else:
+            self._sweeps += 1
+            if (self._sweeps - 1) % self.opt.every:
+                return []
+            world, idx = self.gridpts.add(pose, sonar.ranges)
+            batches = self.batcher.push(world, idx)
+        for flat in batches:
             out.append(MapPoints(self.opt.robot, sonar.tick, sonar.t, self.seq, flat))
             self.seq += 1
             with self.lock:

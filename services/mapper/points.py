@@ -71,10 +71,15 @@ class PointBatcher:
         self.sweeps += 1
         if (self.sweeps - 1) % self.every:
             return []
-        self.used += 1
         world, idx = echo_points(
             pose, self.sonar_x, self.sonar_y, self.sonar_heading, ranges, self.max_range
         )
+        return self.push(world, idx)
+
+    def push(self, world, idx) -> list[list[float]]:
+        """Queue one used sweep's points (N, 2) from transducers ``idx`` (N,); return the
+        finished batches (``add`` without the decimation and the transform)."""
+        self.used += 1
         for k in sorted(range(len(idx)), key=lambda k: self._rank.get(int(idx[k]), 0)):
             self._queue.append((self.used, int(idx[k]), float(world[k, 0]), float(world[k, 1])))
         out = []

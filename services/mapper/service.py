@@ -1,5 +1,5 @@
 """The mapper service: ``brooks mapper [--robot r0] [--batch 5] [--every 2] [--max-range 5.0]
-[--line-every 10]``.
+[--line-every 10] [--no-grid] [--grid-res 0.05] [--grid-cone 30]``.
 
 Passive: it listens to ``odom`` and ``sonar``, publishes the dead-reckoned ``map/pose`` every tick,
 ``map/points`` per batch and ``map/lines`` when they change (at most every ``--line-every``
@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 import signal
 import threading
 
@@ -96,14 +97,19 @@ def main(bus: zbus.BusConfig, options: MapperOptions, stop: threading.Event | No
                 continue
             for m in out:
                 zbus.put(pubs[type(m)], m)
+        grid = mapper.gridpts
         log.info(
             "mapper stopping: %d points, %d lines, %d batches, %d unpaired sweeps, "
-            "%d rejected messages",
+            "%d rejected messages, %s",
             len(mapper.lines.xy),
             len(mapper.lines.lines),
             mapper.seq,
             mapper.unpaired,
             inbox.rejected,
+            "no grid"
+            if grid is None
+            else f"grid {grid.grid.shape[1]}x{grid.grid.shape[0]} cells, "
+            f"{grid.accepted} echoes confirmed, {grid.rejected} rejected",
         )
         token.undeclare()
         queryable.undeclare()
@@ -148,10 +154,27 @@ def cli(argv: list[str]) -> int:
         help="midpoint-heading dead reckoning (default: the seed's formula)",
     )
     parser.add_argument("--seed", type=int, default=0, help="RANSAC seed")
+    parser.add_argument(
+        "--no-grid",
+        action="store_true",
+        help="publish every echo on its transducer's axis (the seed's points; right for a "
+        "single-ray sonar) instead of the occupancy grid's confirmed points",
+    )
+    parser.add_argument(
+        "--grid-res", type=positive(float), default=0.05, help="m, grid cell size (default 0.05)"
+    )
+    parser.add_argument(
+        "--grid-cone",
+        type=positive(float),
+        default=30.0,
+        help="degrees, beam width of the grid's sonar model (default 30)",
+    )
     parser.add_argument("--log-level", default="INFO")
     zbus.add_bus_args(parser)
     args = parser.parse_args(argv)
     bus = zbus.bus_from_args(args, parser)
+    if args.grid_cone >= 180.0:
+        parser.error("--grid-cone: must be below 180 degrees")
     try:
         check_chunk(args.robot, "robot")
     except ValueError as exc:
@@ -164,6 +187,9 @@ def cli(argv: list[str]) -> int:
         line_every=args.line_every,
         midpoint=args.midpoint,
         seed=args.seed,
+        grid=not args.no_grid,
+        grid_res=args.grid_res,
+        grid_cone=math.radians(args.grid_cone),
     )
     setup_logging(args.log_level)
     stop = threading.Event()

@@ -44,7 +44,7 @@ def sonar(tick, wall_y=1.0):
 
 
 def test_pose_every_tick_and_points_paired_by_tick():
-    mp = Mapper(info(), MapperOptions(batch=3, every=1, line_every=1))
+    mp = Mapper(info(), MapperOptions(batch=3, every=1, line_every=1, grid=False))
     out = mp.on_sonar(sonar(0))  # sonar first: waits for its odometry
     assert out == []
     out = mp.on_odom(odom(0, 0.0))
