@@ -1,0 +1,53 @@
+"""Scene against a real (browserless) viser server: the map grows by chunks, never re-sent."""
+
+from __future__ import annotations
+
+import pytest
+import viser
+
+from brooks.messages import Truth
+from viewer.scene import Scene
+from viewer.state import RobotState, Snapshot
+
+
+@pytest.fixture
+def server():
+    s = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    yield s
+    s.stop()
+
+
+def snap(r: RobotState, version: int) -> Snapshot:
+    return Snapshot(None, None, {"r0": r}, version)
+
+
+def test_map_points_are_appended_as_chunks_and_a_new_epoch_starts_over(server):
+    scene = Scene(server)
+    r = RobotState("r0")
+    r.truth = Truth(
+        robot="r0", tick=1, t=0.1, x=1.0, y=2.0, theta=0.5, v=0, w=0, clearance=1.0, collided=False
+    )
+    r.points = [0.0, 0.0, 1.0, 1.0]
+    r.n_points = 4
+    scene.update(snap(r, 1))
+    nodes = scene.robots["r0"]
+    assert scene.chunks_sent == 1 and nodes.drawn == 4
+    assert tuple(nodes.body.position) == (1.0, 2.0, 0.02)
+    scene.update(snap(r, 2))  # nothing new: nothing sent
+    assert scene.chunks_sent == 1
+    r.points = r.points + [2.0, 2.0]
+    r.n_points = 6
+    scene.update(snap(r, 3))
+    assert scene.chunks_sent == 2 and nodes.chunks == 2 and nodes.drawn == 6
+    old_frame = nodes.epoch_frame
+    r.map_epoch += 1  # reset or resync: the old chunks go with their frame
+    r.points, r.n_points = [5.0, 5.0], 2
+    scene.update(snap(r, 4))
+    assert nodes.epoch_frame is not old_frame and nodes.chunks == 1 and nodes.drawn == 2
+
+
+def test_layer_toggle_hides_the_layer_frame(server):
+    scene = Scene(server)
+    scene.set_visible("sonar", False)
+    assert scene.layers["sonar"].visible is False
+    assert scene.layers["walls"].visible is True
