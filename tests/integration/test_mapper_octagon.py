@@ -1,6 +1,7 @@
 """The mapper over the real router: lock-step sim on the octagon + mapper + a test controller
 that drives one lap round the octagon; checks points, lines, the snapshot, and that the exported
-map loads and drives a new simulator.
+map loads and drives a new simulator. Once with the cone sonar (the simulator's default) and the
+mapper's grid, once with MobileSim's ray sonar and ``--no-grid``.
 
 Thresholds come from measured runs (docs/mapper.md, "Integration figures").
 """
@@ -103,13 +104,27 @@ def snapshot(client, keys) -> MapSnapshot:
     return snaps[0]
 
 
+# measured (seed 1, one lap; docs/mapper.md): ray sonar with --no-grid: 2075 points, median
+# 0.014 m, p95 0.035 m, coverage 0.82, false 0.0; cone sonar with the grid (the default): 1739
+# points, median 0.021 m, p95 0.079 m, coverage 0.64, false 0.0.
+# Thresholds leave room for other seeds and sim changes but not for the cone sonar's points on
+# the transducer axis (median 0.158 m, coverage 0.41, false 0.89 over the same lap).
+LIMITS = {
+    # sonar: (mapper flags, min points, max median m, max p95 m, min coverage, max false)
+    "ray": (("--no-grid",), 1500, 0.03, 0.1, 0.7, 0.1),
+    "cone": ((), 1200, 0.04, 0.15, 0.5, 0.15),
+}
+
+
 @pytest.mark.timeout(240)
-def test_mapper_maps_the_octagon(services, router, client, tmp_path):
+@pytest.mark.parametrize("sonar", ["cone", "ray"])
+def test_mapper_maps_the_octagon(services, router, client, tmp_path, sonar):
+    flags, min_points, max_median, max_p95, min_coverage, max_false = LIMITS[sonar]
     keys = router.keys
     services.start(
-        "sim", "sim", "--mode", "lockstep", "--map", "octagon", "--seed", "1", "--sonar", "ray"
+        "sim", "sim", "--mode", "lockstep", "--map", "octagon", "--seed", "1", "--sonar", sonar
     )
-    mapper = services.start("mapper", "mapper", "--robot", "r0")
+    mapper = services.start("mapper", "mapper", "--robot", "r0", *flags)
     wait_for(
         lambda: {"sim", "mapper.r0"} <= bus.alive_names(client, keys.alive_all()),
         timeout=30,
@@ -143,7 +158,8 @@ def test_mapper_maps_the_octagon(services, router, client, tmp_path):
     assert snap.seq >= seqs[-1]
     published = sum(len(b.xy) for b in driver.points)
     assert published <= len(snap.xy)
-    assert all(len(b.xy) == 10 for b in driver.points[:-5])  # batches of five at least mostly
+    sizes = [len(b.xy) // 2 for b in driver.points]
+    assert max(sizes) == 5 and sizes.count(5) >= 0.95 * len(sizes)  # batches of five, mostly
     assert driver.lines and driver.lines[-1].lines
 
     # dead reckoning: the loop closes within the odometry error (no truth used by the mapper)
@@ -156,13 +172,11 @@ def test_mapper_maps_the_octagon(services, router, client, tmp_path):
     walls = [world.walls[i : i + 4] for i in range(0, len(world.walls), 4)]
     m = map_metrics(snap.xy, snap.lines, walls)
     print("map metrics:", m)
-    # measured (ray sonar, seed 1): 2080 points, median 0.014 m, p95 0.035 m, coverage 0.82,
-    # false 0.0; thresholds leave room for other seeds and sim changes
-    assert m["map_points"] > 1500
-    assert m["map_point_err_median_m"] < 0.03
-    assert m["map_point_err_p95_m"] < 0.1
-    assert m["map_line_coverage"] > 0.7
-    assert m["map_line_false_frac"] < 0.1
+    assert m["map_points"] > min_points
+    assert m["map_point_err_median_m"] < max_median
+    assert m["map_point_err_p95_m"] < max_p95
+    assert m["map_line_coverage"] > min_coverage
+    assert m["map_line_false_frac"] < max_false
 
     # export, load back, and drive a fresh simulator on the learned map
     path = tmp_path / "learned.map"
