@@ -1,5 +1,6 @@
-"""Mapper figures: points per second through the point pipeline, line extraction at 10k and 100k
-points (full, and one incremental batch), and map quality of one octagon lap in-process.
+"""Mapper figures: points per second through the point pipeline (seed's points and the grid's),
+the occupancy grid's cost per sweep, line extraction at 10k and 100k points (full, and one
+incremental batch), and map quality of one octagon lap in-process, for both sonar models.
 
     .venv/bin/python bench/bench_mapper.py
 
@@ -20,6 +21,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from brooks.mapfile import load_map  # noqa: E402
 from brooks.messages import Command, Odom  # noqa: E402
 from services.mapper.core import Mapper, MapperOptions  # noqa: E402
+from services.mapper.grid import GridPoints, OccupancyGrid  # noqa: E402
 from services.mapper.metrics import map_metrics  # noqa: E402
 from services.mapper.ransac import LineMap  # noqa: E402
 
@@ -63,14 +65,42 @@ def run_mapper(info, msgs, **options):
     return mp, time.perf_counter() - t
 
 
-def bench_pipeline(ticks=3000):
-    """Sim-made odom + sonar through dead reckoning, points, batching and lines (every sweep)."""
-    info, msgs, _ = lap_messages(ticks)
-    mp, dt = run_mapper(info, msgs, every=1)
+def bench_pipeline(ticks=3000, sonar_mode="ray", **options):
+    """Sim-made odom + sonar through dead reckoning, (grid,) points, batching and lines."""
+    info, msgs, _ = lap_messages(ticks, sonar_mode)
+    mp, dt = run_mapper(info, msgs, **options)
     n = len(mp.lines.xy)
     print(
-        f"pipeline: {n} points from {ticks} ticks (ray sonar, every sweep) in {dt:.2f} s: "
+        f"pipeline: {n} points from {ticks} ticks ({sonar_mode} sonar, {options}) in {dt:.2f} s: "
         f"{n / dt:,.0f} points/s, {ticks / dt:,.0f} ticks/s"
+    )
+
+
+def bench_grid(res, ticks=440):
+    """The grid's cost per sweep (16 beams): update, and judging the sweep's echoes (refine)."""
+    info, msgs, _ = lap_messages(ticks, "cone")
+    odom = {m.tick: m for m in msgs if isinstance(m, Odom)}
+    gp = GridPoints(info.sonar_x, info.sonar_y, info.sonar_heading, info.max_range)
+    gp.grid = OccupancyGrid(res=res)
+    sweeps = []
+    for m in msgs:
+        if not isinstance(m, Odom):
+            o = odom[m.tick]
+            sweeps.append((*gp.beams((o.x, o.y, o.theta)), np.asarray(m.ranges)))
+    up, judge = [], []
+    for o, h, d in sweeps:
+        t = time.perf_counter()
+        gp.grid.update(o, h, d, info.max_range)
+        up.append(time.perf_counter() - t)
+        echo = d < info.max_range
+        t = time.perf_counter()
+        gp.grid.refine(o[echo], h[echo], d[echo])
+        judge.append(time.perf_counter() - t)
+    up, judge = np.array(up) * 1000, np.array(judge) * 1000
+    print(
+        f"grid @ {res} m: update median {np.median(up):.2f} ms, p99 {np.percentile(up, 99):.2f} ms"
+        f" per sweep; refine median {np.median(judge):.2f} ms; {gp.grid.shape[1]}x"
+        f"{gp.grid.shape[0]} cells"
     )
 
 
@@ -96,21 +126,26 @@ def bench_lines(n):
     )
 
 
-def octagon_lap(sonar_mode, ticks=440):
+def octagon_lap(sonar_mode, grid, ticks=440):
     """One lap round the octagon (as the integration test drives), in-process, seed 1."""
     info, msgs, walls = lap_messages(ticks, sonar_mode)
-    mp, _ = run_mapper(info, msgs)
+    mp, _ = run_mapper(info, msgs, grid=grid)
     snap = mp.snapshot()
     m = map_metrics(snap.xy, snap.lines, walls)
     print(
-        f"octagon lap, {sonar_mode} sonar: "
+        f"octagon lap, {sonar_mode} sonar, {'grid' if grid else 'no grid'}: "
         + ", ".join(f"{k} {v:.3f}" if isinstance(v, float) else f"{k} {v}" for k, v in m.items())
     )
 
 
 if __name__ == "__main__":
-    bench_pipeline()
+    bench_pipeline(sonar_mode="ray", every=1, grid=False)
+    bench_pipeline(sonar_mode="cone", every=1, grid=True)
+    bench_pipeline(sonar_mode="cone", grid=True)
+    for res in (0.05, 0.1):
+        bench_grid(res)
     for n in (10_000, 100_000):
         bench_lines(n)
     for mode in ("ray", "cone"):
-        octagon_lap(mode)
+        for grid in (False, True):
+            octagon_lap(mode, grid)

@@ -35,13 +35,14 @@ class OccupancyGrid:
         noecho_free: float = 1.5,
         clamp: float = 5.0,
         margin: float = 6.0,
+        group: int = 8,
     ):
         if res <= 0 or cone <= 0 or cone >= math.pi:
             raise ValueError("grid: res > 0 and 0 < cone < pi")
         self.res, self.half = res, cone / 2.0
         self.l_occ, self.l_free, self.clamp = l_occ, l_free, clamp
         self.band = 0.75 * res if band is None else band
-        self.noecho_free, self.margin = noecho_free, margin
+        self.noecho_free, self.margin, self.group = noecho_free, margin, group
         self.logodds = np.zeros((0, 0), dtype=np.float32)  # [iy, ix]
         self.x0 = self.y0 = 0.0  # m, corner of cell (0, 0)
         self.beams = 0
@@ -61,41 +62,49 @@ class OccupancyGrid:
         reach = np.where(echo, d + self.band, min(self.noecho_free, max_range))
         lo, hi = self._boxes(o, h, reach)
         self._cover(lo.min(axis=0), hi.max(axis=0))
-        res = self.res
-        i0 = np.floor((lo - (self.x0, self.y0)) / res).astype(int)
-        i1 = np.floor((hi - (self.x0, self.y0)) / res).astype(int)
+        i0 = np.floor((lo - (self.x0, self.y0)) / self.res).astype(int)
+        i1 = np.floor((hi - (self.x0, self.y0)) / self.res).astype(int)
+        b0 = i0.min(axis=0)  # the window that holds every beam of the sweep
+        bw, bh = int(i1[:, 0].max() - b0[0]) + 1, int(i1[:, 1].max() - b0[1]) + 1
+        near = np.where(echo, np.maximum(d - self.band, 0.0), reach)
+        far = np.where(echo, d + self.band, 0.0)
+        # beams in groups of similar box size, so that little is padded
+        order = np.argsort((i1 - i0).prod(axis=1))
+        flats, deltas = [], []
+        for k in np.array_split(order, max(1, len(order) // self.group)):
+            f, v = self._beams(o[k], h[k], near[k], far[k], i0[k], i1[k], b0, bw)
+            flats.append(f)
+            deltas.append(v)
+        add = np.bincount(np.concatenate(flats), np.concatenate(deltas), minlength=bw * bh)
+        win = self.logodds[b0[1] : b0[1] + bh, b0[0] : b0[0] + bw]
+        np.clip(win + add.reshape(bh, bw), -self.clamp, self.clamp, out=win, casting="unsafe")
+        self.beams += len(d)
+
+    def _beams(self, o, h, near, far, i0, i1, b0, bw):
+        """Window cell indices and log-odds changes of some beams: free nearer than ``near``,
+        occupied out to ``far`` (m), weighted by the angle off each axis."""
+        res, f32 = self.res, np.float32
         w, hgt = int((i1[:, 0] - i0[:, 0]).max()) + 1, int((i1[:, 1] - i0[:, 1]).max()) + 1
-        f32 = np.float32
         ax = np.arange(w, dtype=f32)[None, None, :]
         ay = np.arange(hgt, dtype=f32)[None, :, None]
-        # cell centres relative to each transducer, (T, 1, W) and (T, H, 1)
+        # cell centres relative to each transducer, (B, 1, W) and (B, H, 1), m
         rx = (self.x0 + (i0[:, 0] + 0.5) * res - o[:, 0]).astype(f32)[:, None, None] + ax * res
         ry = (self.y0 + (i0[:, 1] + 0.5) * res - o[:, 1]).astype(f32)[:, None, None] + ay * res
         c, s = np.cos(h).astype(f32)[:, None, None], np.sin(h).astype(f32)[:, None, None]
-        r2 = rx * rx + ry * ry  # (T, H, W), m^2
+        r2 = rx * rx + ry * ry  # (B, H, W), m^2
         cross = ry * c - rx * s  # r sin(off)
         # angular weight 1 - (sin(off) / sin(half))^2, in front of the transducer only
         weight = 1.0 - cross * cross / (r2 * f32(math.sin(self.half) ** 2) + f32(1e-12))
-        inside = (weight > 0.0) & (rx * c + ry * s > 0.0)
-        inside &= (ax <= (i1[:, 0] - i0[:, 0])[:, None, None]) & (
+        near2 = (near * near).astype(f32)[:, None, None]
+        far2 = (far * far).astype(f32)[:, None, None]
+        touched = (weight > 0.0) & (rx * c + ry * s > 0.0) & (r2 <= np.maximum(near2, far2))
+        touched &= (ax <= (i1[:, 0] - i0[:, 0])[:, None, None]) & (
             ay <= (i1[:, 1] - i0[:, 1])[:, None, None]
         )
-        near = np.where(echo, np.maximum(d - self.band, 0.0), reach).astype(f32)[:, None, None]
-        far = np.where(echo, d + self.band, 0.0).astype(f32)[:, None, None]
-        free = inside & (r2 < near * near)
-        occ = inside & ~free & (r2 <= far * far)
-        delta = np.where(free, f32(self.l_free), f32(self.l_occ)) * weight
-        touched = free | occ
-        # sum into the window that holds every beam of the sweep, then clamp only that window
-        b0 = i0.min(axis=0)
-        bw, bh = int(i1[:, 0].max() - b0[0]) + 1, int(i1[:, 1].max() - b0[1]) + 1
+        value = np.where(r2 < near2, f32(self.l_free), f32(self.l_occ)) * weight
         lx = (i0[:, 0] - b0[0])[:, None, None] + np.arange(w)[None, None, :]
         ly = (i0[:, 1] - b0[1])[:, None, None] + np.arange(hgt)[None, :, None]
-        flat = (ly * bw + lx)[touched]
-        add = np.bincount(flat, delta[touched], minlength=bw * bh).reshape(bh, bw)
-        win = self.logodds[b0[1] : b0[1] + bh, b0[0] : b0[0] + bw]
-        np.clip(win + add, -self.clamp, self.clamp, out=win, casting="unsafe")
-        self.beams += len(d)
+        return (ly * bw + lx)[touched], value[touched]
 
     def at(self, xy) -> np.ndarray:
         """Log-odds at world points (N, 2), bilinear between cell centres; 0 outside the grid."""
