@@ -43,8 +43,9 @@ class Follow(Behaviour):
         window: int = 50,  # ring-buffer length for the integral
         speed: float = 0.15,  # m/s while following
         span_deg: float = 110.0,  # deg, edge transducers' heading span
-        use_side: bool = False,  # include the +-90 deg side transducers
+        use_side: bool = True,  # include the +-90 deg side transducers
         max_turn_deg: float = 90.0,  # deg, clamp on the heading change per tick
+        smooth: int = 1,  # ticks of distance averaged before the PID (1: raw, the seed)
         **base,
     ):
         super().__init__(**base)
@@ -56,19 +57,21 @@ class Follow(Behaviour):
         self.span = math.radians(float(span_deg))
         self.use_side = bool(use_side)
         self.max_turn = float(max_turn_deg)
+        self.distances: deque[float] = deque(maxlen=max(1, int(smooth)))
         self.side = 0  # +1 edge on the left, -1 on the right, 0 none
 
     def initialise(self) -> None:
         super().initialise()
         self.errors.clear()
+        self.distances.clear()
         self.side = 0
 
     def edge_mask(self, obs: Observation) -> np.ndarray:
-        """Which transducers look for edges."""
-        h = np.abs(obs.sonar_heading)
-        mask = h <= self.span + 1e-9
+        """Which readings may be edges: echo bearing (from the robot centre) within the span."""
+        ex, ey = obs.echo_points()
+        mask = np.abs(np.arctan2(ey, ex)) <= self.span + 1e-9
         if not self.use_side:
-            mask &= np.abs(h - math.pi / 2) > math.radians(1.0)
+            mask &= np.abs(np.abs(obs.sonar_heading) - math.pi / 2) > math.radians(1.0)
         return mask
 
     def update(self, obs: Observation) -> Wish | None:
@@ -77,6 +80,7 @@ class Follow(Behaviour):
         if not mask.any():
             self.state, self.side = "IDLE", 0
             self.errors.clear()
+            self.distances.clear()
             return None
         _, ey = obs.echo_points()
         sides = np.where(ey >= 0, 1, -1)
@@ -85,8 +89,10 @@ class Follow(Behaviour):
             nearest = int(np.argmin(np.where(mask, clear, np.inf)))
             self.side = int(sides[nearest])
             self.errors.clear()
+            self.distances.clear()
             on_side = mask & (sides == self.side)
-        distance = float(clear[on_side].min())
+        self.distances.append(float(clear[on_side].min()))
+        distance = sum(self.distances) / len(self.distances)
         self.state = "FOLLOW"
         return Wish(vel=self.speed, heading=self.side * math.radians(self.pid(distance)))
 

@@ -163,11 +163,13 @@ def test_follow_derivative_damps_closing_in():
     assert w.heading[0] == pytest.approx(math.radians(1.5 + 0.0075 - 65), rel=1e-3)
 
 
-def test_follow_ignores_side_sensors_unless_asked():
-    r = with_range(0, 0.5)  # +90 deg side transducer only
-    assert make(Follow).update(obs(r)) is None
-    w = make(Follow, use_side=True).update(obs(r))
+def test_follow_span_includes_side_sensors_unless_told_not_to():
+    # the seed's +-110 deg span is on the echo's bearing from the robot centre (ARIA's
+    # currentReadingPolar): the +90 deg side transducer's echo at 0.5 m is inside it
+    r = with_range(0, 0.5)
+    w = make(Follow).update(obs(r))
     assert w is not None and w.heading[0] == pytest.approx(0.0, abs=1e-6)
+    assert make(Follow, use_side=False).update(obs(r)) is None
 
 
 def test_wander_drives_then_turns_by_parity():
