@@ -32,6 +32,7 @@ def run_metrics(
         "collision_ticks": sum(1 for t in truth if t.collided),
         "stall_ticks": sum(1 for o in odom if o.stall),
         "distance_m": _distance(truth),
+        "orbit_deg": orbit_deg(truth),
     }
     robots = sorted({t.robot for t in truth})
     if len(robots) > 1:
@@ -56,6 +57,22 @@ def _distance(truth: list[Truth]) -> float:
             total += math.hypot(t.x - prev.x, t.y - prev.y)
         last[t.robot] = t
     return round(total, 6)
+
+
+def orbit_deg(truth: list[Truth]) -> float | None:
+    """Signed angle (deg, CCW positive) the first robot's path sweeps around its own centroid.
+
+    Going once round a shape (the seed's edge-following tests) gives about +-360 per lap; a
+    straight path sweeps at most 180, so a robot that leaves the shape stays well short of 360.
+    None below 2 ticks.
+    """
+    robots = sorted({t.robot for t in truth})
+    track = sorted((t for t in truth if robots and t.robot == robots[0]), key=lambda t: t.tick)
+    if len(track) < 2:
+        return None
+    xy = np.array([(t.x, t.y) for t in track])
+    angle = np.unwrap(np.arctan2(*(xy - xy.mean(axis=0)).T[::-1]))
+    return round(float(np.degrees(angle[-1] - angle[0])), 3)
 
 
 def behaviour_metrics(truth: list[Truth], status: list[ArbiterStatus], set_point: float) -> dict:

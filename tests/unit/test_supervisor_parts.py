@@ -108,3 +108,24 @@ def test_run_metrics_by_hand():
     # follow errors |1.0-0.5| and |0.6-0.5| on the two FOLLOW ticks it won
     assert m["follow_ticks"] == 2
     assert m["follow_error_mean_m"] == pytest.approx(0.3)
+
+
+def test_orbit_deg_counts_laps_round_the_centroid():
+    import math
+
+    import numpy as np
+
+    from services.supervisor.metrics import orbit_deg
+
+    def track(points):
+        return [
+            Truth("r0", k, 0.1 * k, x, y, 0.0, 0.1, 0.0, 0.5, False)
+            for k, (x, y) in enumerate(points)
+        ]
+
+    lap = [(math.cos(a), math.sin(a)) for a in np.linspace(0, 4 * math.pi, 401)]  # 2 laps CCW
+    assert orbit_deg(track(lap)) == pytest.approx(720.0, abs=1.0)
+    assert orbit_deg(track([(x, -y) for x, y in lap])) == pytest.approx(-720.0, abs=1.0)
+    line = [(0.01 * k, 0.002 * k) for k in range(100)]  # straight on: at most half a turn
+    assert abs(orbit_deg(track(line))) <= 180.0 + 1e-6
+    assert orbit_deg(track(line[:1])) is None
