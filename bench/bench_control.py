@@ -1,19 +1,23 @@
 """Control-loop figures: lock-step ticks/s in one process and over Zenoh, and real-time latency.
 
-    .venv/bin/python bench/bench_control.py [--ticks 3000] [--rt-ticks 1200] [--speed 5]
+    .venv/bin/python bench/bench_control.py [--ticks 3000] [--rt-ticks 1000] [--fast-ticks 600]
 
 1. Lock-step ticks/s of avoid, follow and wander plus the resolver with the simulator (arena,
    seed 1): (a) ``services.arbiter.inprocess.run`` in this process; (b) ``brooks run --mode
    lockstep --no-mapper`` (real processes, embedded router on a free loopback port), ticks /
-   ``wall_time_s`` from its metrics.json. Then a shorter lock-step run of the same services under
-   a probe process that timestamps sonar(k), every desire(k) and cmd(k), to show where a
-   distributed tick's time goes.
-2. Real time: the same stack with the simulator in ``--mode realtime``. The simulator process is
-   the real sim service (``services.sim.service.cli``) with two test-side wrappers: it stamps
-   (CLOCK_MONOTONIC) each Sonar just before it is published and each Command as it arrives in the
-   sim's Zenoh handler; latency(k) = cmd(k) arrival - sonar(k) publish. A separate probe process
-   measures the same thing one hop away (sonar(k) arrival to cmd(k) arrival at the probe). Beside
-   it, a raw Zenoh ping-pong over the same router (two processes, ~300-byte msgpack payload).
+   ``wall_time_s`` from its metrics.json. Then a shorter lock-step run of the same services (own
+   router here) to show where a tick's time goes: the timed sim (below), a probe process that
+   stamps the arrival of sonar(k), every desire(k) and cmd(k), and each process's CPU per tick.
+2. Real time: the same stack with the simulator in ``--mode realtime``, at speed 1 (the headline)
+   and sped up (for comparison: on a loaded machine speed-up makes latency look better, since the
+   processes never sleep long). The simulator process is the real sim service
+   (``services.sim.service.cli``) with test-side wrappers, no service change: it stamps
+   (CLOCK_MONOTONIC, shared by all processes) each Sonar just before it is published, each
+   Command as it reaches the sim's Zenoh handler, and times ``Simulator.step``;
+   latency(k) = cmd(k) arrival - sonar(k) publish. The probe measures the same one hop away
+   (sonar(k) to cmd(k) arrival there; it misses the sonar's way out). Beside it, a raw Zenoh
+   ping-pong over a router (two processes, ~300-byte msgpack payload, queue hand-off as in the
+   services).
 
 Targets: distributed lock-step >= 500 ticks/s (50x real time); control latency p99 < 5 ms.
 Internal roles (run as subprocesses): ``--role probe|timed-sim|ping|pong``.
@@ -185,7 +189,7 @@ def role_ping(cfg: bus.BusConfig, n: int) -> None:
 class Stack:
     """An embedded router here plus sim, behaviours, arbiter and probe processes."""
 
-    def __init__(self, workdir: Path, mode: str, speed: float = 1.0, timed: bool = False):
+    def __init__(self, workdir: Path, mode: str, speed: float = 1.0):
         self.dir = workdir
         workdir.mkdir(parents=True, exist_ok=True)
         self.port = free_port()
@@ -201,21 +205,16 @@ class Stack:
         self.sim_out = workdir / f"sim-{self.ns}.json"
         self.probe = spawn_role("probe", [str(self.probe_out), *bus_args], workdir / "probe.log")
         try:
-            self._start(mode, speed, timed, bus_args)
+            self._start(mode, speed, bus_args)
         except BaseException:
             self.close()
             raise
 
-    def _start(self, mode: str, speed: float, timed: bool, bus_args: list[str]) -> None:
+    def _start(self, mode: str, speed: float, bus_args: list[str]) -> None:
         workdir = self.dir
         self.probe.stdout.readline()
-        sim = ["--map", "arena", "--seed", "1", "--mode", mode, "--speed", repr(speed)]
-        if timed:
-            self.procs.append(
-                spawn_role("timed-sim", [str(self.sim_out), "--", *sim, *bus_args], workdir / "s")
-            )
-        else:
-            self.procs.append(Child("sim", ["sim", *sim, *bus_args], workdir / "sim.log"))
+        sim = ["--map", "arena", "--seed", "1", "--mode", mode, "--speed", repr(speed), *bus_args]
+        self.procs.append(spawn_role("timed-sim", [str(self.sim_out), "--", *sim], workdir / "sim"))
         for i, name in enumerate(BEHAVIOURS):
             args = ["behaviour", name, "--seed", str(1000 + i), *bus_args]
             self.procs.append(Child(name, args, workdir / f"{name}.log"))
@@ -250,7 +249,7 @@ class Stack:
             fields = Path(f"/proc/{p.pid}/stat").read_text().rsplit(")", 1)[1].split()
             out[getattr(p, "name", "sim")] = (int(fields[11]) + int(fields[12])) / tick
         t = os.times()
-        out["router+bench"] = t.user + t.system
+        out["router+bench"] = t.user + t.system  # the probe is not counted
         return out
 
     def close(self) -> tuple[list, dict]:
@@ -314,7 +313,7 @@ def bench_brooks_run(ticks: int, workdir: Path) -> float:
 
 def bench_breakdown(ticks: int, workdir: Path) -> float:
     """Lock-step with the timed sim and the probe: ticks/s, CPU per tick, the split of a tick."""
-    stack = Stack(workdir / "lockstep", "lockstep", timed=True)
+    stack = Stack(workdir / "lockstep", "lockstep")
     try:
         stack.wait_ready()
         cpu0, tick0 = stack.cpu(), stack.tick
@@ -359,7 +358,7 @@ def int_keys(d: dict) -> dict[int, int]:
 
 def bench_realtime(ticks: int, speed: float, workdir: Path) -> dict:
     """Real-time stack at ``speed``: latency sonar publish -> cmd at the sim, and at the probe."""
-    stack = Stack(workdir / f"rt{speed:g}", "realtime", speed, timed=True)
+    stack = Stack(workdir / f"rt{speed:g}", "realtime", speed)
     try:
         stack.wait_ready()
         time.sleep((ticks + 2 * WARMUP) * 0.1 / speed)
@@ -406,9 +405,9 @@ def main(argv: list[str]) -> int:
         "--ticks", type=int, default=3000, help="lock-step ticks (in-process, brooks run)"
     )
     p.add_argument("--probe-ticks", type=int, default=1000, help="lock-step ticks under the probe")
-    p.add_argument("--rt-ticks", type=int, default=1200, help="real-time ticks at --speed")
-    p.add_argument("--speed", type=float, default=5.0, help="real-time factor of the latency run")
-    p.add_argument("--check-ticks", type=int, default=200, help="real-time ticks at speed 1")
+    p.add_argument("--rt-ticks", type=int, default=1000, help="real-time ticks at speed 1")
+    p.add_argument("--fast-ticks", type=int, default=600, help="real-time ticks at --speed")
+    p.add_argument("--speed", type=float, default=5.0, help="real-time factor of the fast run")
     p.add_argument("--pings", type=int, default=2000)
     a = p.parse_args(argv)
     load = os.getloadavg()
@@ -423,11 +422,11 @@ def main(argv: list[str]) -> int:
             f"{dist * 0.1:.0f}x real time (target 500 ticks/s, 50x)"
         )
         bench_breakdown(a.probe_ticks, work)
-        rt = bench_realtime(a.rt_ticks, a.speed, work)
-        if a.check_ticks:
-            bench_realtime(a.check_ticks, 1.0, work)
+        rt = bench_realtime(a.rt_ticks, 1.0, work)
+        if a.fast_ticks:
+            bench_realtime(a.fast_ticks, a.speed, work)
         bench_pingpong(a.pings, work)
-        print(f"   control latency p99 {rt['p99']:.2f} ms (target < 5 ms)")
+        print(f"   control latency at speed 1: p99 {rt['p99']:.2f} ms (target < 5 ms)")
     load = os.getloadavg()
     print(f"done in {time.monotonic() - t0:.0f} s; load average now {load[0]:.1f} {load[1]:.1f}")
     return 0
