@@ -11,10 +11,13 @@ meant: error in mm, output a heading change in degrees, converted to rad at the 
 So too far from a left edge (e > 0) turns left, towards it; closing in on it (e falling) turns
 right. The output is clamped to +-``max_turn_deg`` (90 deg) per tick.
 
-Edge transducers: the seed's span, headings within +-``span_deg`` (110 deg) but without the
-+-90 deg side transducers (the seed's code ignored them, which made it take corners wide);
-``use_side=True`` adds them (the better variant). The followed side sticks while it still has
-an edge in range; the PID memory is cleared when following starts or the side changes.
+Edge readings: echoes whose bearing from the robot centre is within +-``span_deg`` (110 deg),
+as ARIA's ``currentReadingPolar(-110, 110)`` picks them: the front transducers and both pairs of
++-90 deg side ones (the rear pair sits 0.157 m back, so corners are taken late and wide, as the
+seed says). ``use_side=False`` drops the +-90 deg transducers; without them the octagon is lost
+from the outside. ``smooth`` averages the distance over that many ticks (1: raw, the seed's)
+for noisy sonar. The followed side sticks while it still has an edge in range; the PID memory
+is cleared when following starts or the side changes. See docs/behaviours.md for figures.
 """
 
 from __future__ import annotations

@@ -194,3 +194,24 @@ def test_wander_is_repeatable_with_a_seed():
     a, b = make(Wander, seed=7), make(Wander, seed=7)
     assert [a.draw_angle() for _ in range(5)] == [b.draw_angle() for _ in range(5)]
     assert a.distance == b.distance
+
+
+def test_follow_span_is_the_echo_bearing_rear_side_in_130_out():
+    # rear +90 deg transducer (index 15, 0.157 m behind the centre): echo at 0.5 m from the
+    # body has a bearing of ~101 deg, inside +-110; the +130 deg one (index 14) never is
+    f = make(Follow)
+    w = f.update(obs(with_range(15, 0.5)))
+    assert w is not None and f.side == 1
+    assert make(Follow).update(obs(with_range(14, 0.5))) is None
+
+
+def test_follow_smooth_averages_the_distance_before_the_pid():
+    f = make(Follow, smooth=2)
+    f.update(obs(with_range(1, 0.6)))  # mean 0.6: e = 100
+    w = f.update(obs(with_range(1, 0.7)))  # mean 0.65: e = 150, D = 1.3 * 50 = 65
+    p, i = 0.03 * 150, 0.00005 * 250
+    assert w.heading[0] == pytest.approx(math.radians(p + i + 65), rel=1e-3)
+    raw = make(Follow)
+    raw.update(obs(with_range(1, 0.6)))
+    w = raw.update(obs(with_range(1, 0.7)))  # e = 200, D = 130 -> clamped to 90 deg
+    assert w.heading[0] == pytest.approx(math.radians(90.0))
