@@ -150,8 +150,9 @@ class Mapper:
         for flat in batches:
             out.append(MapPoints(self.opt.robot, sonar.tick, sonar.t, self.seq, flat))
             self.seq += 1
+        if batches:  # one line update per sweep: the per-call cost dominates small batches
             with self.lock:
-                self._lines_dirty |= self.lines.add(flat)
+                self._lines_dirty |= self.lines.add([v for flat in batches for v in flat])
         return out
 
     def _expire(self) -> None:

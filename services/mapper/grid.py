@@ -2,17 +2,19 @@
 
 A Polaroid-style sonar reports the nearest echo anywhere in its ``cone`` wide beam, so a range D
 says: every cell in the cone nearer than D is probably empty, and *some* cell on the arc at D is
-occupied. Each beam adds ``l_free * w`` to the cells of its cone nearer than ``D - band`` and
-``l_occ * w`` to the cells of the arc ``|r - D| <= band``, with ``w = 1 - (a / half)^2`` for a
-cell ``a`` rad off the axis (the beam is strongest on its axis). A reading with no echo
-(``>= max_range``) only marks its cone free, up to ``noecho_free`` m (specular dropouts make "no
-echo" weak evidence, so it is short). Arcs of beams that see one wall from different places cross
-on the wall; free cones of other beams erase the rest of each arc.
+occupied. Each beam adds ``l_free * w`` to its cone nearer than ``D - band`` and ``l_occ * w`` to
+the cells its arc at D crosses, with ``w = 1 - (sin a / sin half)^2`` for a point ``a`` rad off
+the axis (the beam is strongest on its axis). A reading with no echo (``>= max_range``) only marks
+its cone free, up to ``noecho_free`` m (specular dropouts make "no echo" weak evidence). Arcs of
+beams that see one wall from different places cross on the wall; free cones of other beams erase
+the rest of each arc.
 
-Each beam touches only the cells of its cone's bounding box; all beams of a sweep are done at once
-(padded to the largest box) and summed with ``np.bincount``. The grid grows when a beam leaves
-it. ``refine`` puts an echo on the cell of its arc the grid believes most, which is where a map
-point belongs. Distances are m, angles rad, log-odds in nats.
+A beam is sampled in polar coordinates about a cell apart (a fixed template in the beam's frame,
+nearest first, so a beam of range D is a prefix of it); each free sample stands for its share of
+a cell's area, so a cell gets about ``l_free * w`` per beam wherever it is. All samples of a sweep
+are summed with one ``np.bincount`` into the sweep's window, and only that window is clamped.
+The grid grows when a beam leaves it. ``refine`` puts an echo on the point of its arc the grid
+believes most, which is where a map point belongs. Distances are m, angles rad, log-odds in nats.
 """
 
 from __future__ import annotations
@@ -35,17 +37,18 @@ class OccupancyGrid:
         noecho_free: float = 1.5,
         clamp: float = 5.0,
         margin: float = 6.0,
-        group: int = 8,
+        step: float = 1.0,
     ):
         if res <= 0 or cone <= 0 or cone >= math.pi:
             raise ValueError("grid: res > 0 and 0 < cone < pi")
         self.res, self.half = res, cone / 2.0
         self.l_occ, self.l_free, self.clamp = l_occ, l_free, clamp
         self.band = 0.75 * res if band is None else band
-        self.noecho_free, self.margin, self.group = noecho_free, margin, group
+        self.noecho_free, self.margin, self.step = noecho_free, margin, step
         self.logodds = np.zeros((0, 0), dtype=np.float32)  # [iy, ix]
         self.x0 = self.y0 = 0.0  # m, corner of cell (0, 0)
         self.beams = 0
+        self._tpl = None
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -67,44 +70,56 @@ class OccupancyGrid:
         b0 = i0.min(axis=0)  # the window that holds every beam of the sweep
         bw, bh = int(i1[:, 0].max() - b0[0]) + 1, int(i1[:, 1].max() - b0[1]) + 1
         near = np.where(echo, np.maximum(d - self.band, 0.0), reach)
-        far = np.where(echo, d + self.band, 0.0)
-        # beams in groups of similar box size, so that little is padded
-        order = np.argsort((i1 - i0).prod(axis=1))
-        flats, deltas = [], []
-        for k in np.array_split(order, max(1, len(order) // self.group)):
-            f, v = self._beams(o[k], h[k], near[k], far[k], i0[k], i1[k], b0, bw)
-            flats.append(f)
-            deltas.append(v)
-        add = np.bincount(np.concatenate(flats), np.concatenate(deltas), minlength=bw * bh)
+        f, v = self._samples(o, h, near, d[echo], echo, b0, bw)
+        add = np.bincount(f, v, minlength=bw * bh)
         win = self.logodds[b0[1] : b0[1] + bh, b0[0] : b0[0] + bw]
         np.clip(win + add.reshape(bh, bw), -self.clamp, self.clamp, out=win, casting="unsafe")
         self.beams += len(d)
 
-    def _beams(self, o, h, near, far, i0, i1, b0, bw):
-        """Window cell indices and log-odds changes of some beams: free nearer than ``near``,
-        occupied out to ``far`` (m), weighted by the angle off each axis."""
-        res, f32 = self.res, np.float32
-        w, hgt = int((i1[:, 0] - i0[:, 0]).max()) + 1, int((i1[:, 1] - i0[:, 1]).max()) + 1
-        ax = np.arange(w, dtype=f32)[None, None, :]
-        ay = np.arange(hgt, dtype=f32)[None, :, None]
-        # cell centres relative to each transducer, (B, 1, W) and (B, H, 1), m
-        rx = (self.x0 + (i0[:, 0] + 0.5) * res - o[:, 0]).astype(f32)[:, None, None] + ax * res
-        ry = (self.y0 + (i0[:, 1] + 0.5) * res - o[:, 1]).astype(f32)[:, None, None] + ay * res
-        c, s = np.cos(h).astype(f32)[:, None, None], np.sin(h).astype(f32)[:, None, None]
-        r2 = rx * rx + ry * ry  # (B, H, W), m^2
-        cross = ry * c - rx * s  # r sin(off)
-        # angular weight 1 - (sin(off) / sin(half))^2, in front of the transducer only
-        weight = 1.0 - cross * cross / (r2 * f32(math.sin(self.half) ** 2) + f32(1e-12))
-        near2 = (near * near).astype(f32)[:, None, None]
-        far2 = (far * far).astype(f32)[:, None, None]
-        touched = (weight > 0.0) & (rx * c + ry * s > 0.0) & (r2 <= np.maximum(near2, far2))
-        touched &= (ax <= (i1[:, 0] - i0[:, 0])[:, None, None]) & (
-            ay <= (i1[:, 1] - i0[:, 1])[:, None, None]
-        )
-        value = np.where(r2 < near2, f32(self.l_free), f32(self.l_occ)) * weight
-        lx = (i0[:, 0] - b0[0])[:, None, None] + np.arange(w)[None, None, :]
-        ly = (i0[:, 1] - b0[1])[:, None, None] + np.arange(hgt)[None, :, None]
-        return (ly * bw + lx)[touched], value[touched]
+    def _template(self, reach: float):
+        """Free-space samples of one cone in its own frame, nearest first: radius m, cos and
+        sin of the angle off the axis, and weight (angular weight times the share of a cell's
+        area the sample stands for). Samples are ``step`` cells apart along and across."""
+        if self._tpl is not None and self._tpl[0][-1] >= reach:
+            return self._tpl
+        dr = self.step * self.res
+        radii = (np.arange(int(math.ceil(reach / dr)) + 1) + 0.5) * dr
+        per = np.maximum(1, np.ceil(2 * self.half * radii / dr)).astype(int)
+        r = np.repeat(radii, per)
+        k = np.arange(len(r)) - np.repeat(np.cumsum(per) - per, per)
+        da = 2 * self.half / np.repeat(per, per)
+        a = -self.half + (k + 0.5) * da
+        weight = (1.0 - (np.sin(a) / math.sin(self.half)) ** 2) * dr * r * da / self.res**2
+        self._tpl = (r, np.cos(a), np.sin(a), weight)
+        return self._tpl
+
+    def _samples(self, o, h, near, d_echo, echo, b0, bw):
+        """Window cell indices and log-odds changes of a sweep, from polar samples: each beam's
+        free cone (a prefix of the template, nearest first) and its occupied arc (a sample per
+        cell). ``b0``, ``bw``: the window's first cell and width."""
+        r, ca, sa, wt = self._template(float(near.max()))
+        n = np.searchsorted(r, near)  # free samples of each beam
+        beam = np.repeat(np.arange(len(near)), n)
+        k = np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n)
+        c, s = np.cos(h), np.sin(h)
+        rk = r[k]
+        fx = o[beam, 0] + rk * (c[beam] * ca[k] - s[beam] * sa[k])
+        fy = o[beam, 1] + rk * (s[beam] * ca[k] + c[beam] * sa[k])
+        fv = self.l_free * wt[k]
+        # the arc at each echo's range, about one sample per cell, one of them on the axis
+        oe, he = o[echo], h[echo]
+        m = 2 * np.ceil(self.half * d_echo / self.res).astype(int) + 1
+        beam = np.repeat(np.arange(len(d_echo)), m)
+        k = np.arange(int(m.sum())) - np.repeat(np.cumsum(m) - m, m)
+        a = -self.half + k * (2 * self.half / np.maximum(np.repeat(m, m) - 1, 1))
+        ang = he[beam] + a
+        ax = oe[beam, 0] + d_echo[beam] * np.cos(ang)
+        ay = oe[beam, 1] + d_echo[beam] * np.sin(ang)
+        av = self.l_occ * (1.0 - (np.sin(a) / math.sin(self.half)) ** 2)
+        x, y = np.concatenate((fx, ax)), np.concatenate((fy, ay))
+        ix = np.floor((x - self.x0) / self.res).astype(int) - b0[0]
+        iy = np.floor((y - self.y0) / self.res).astype(int) - b0[1]
+        return iy * bw + ix, np.concatenate((fv, av))
 
     def at(self, xy) -> np.ndarray:
         """Log-odds at world points (N, 2), bilinear between cell centres; 0 outside the grid."""
