@@ -107,7 +107,7 @@ def experiment(
             scenario.ticks,
             dt,
             wall,
-            float(opts.params.get("follow", {}).get("set_point", 0.5)),
+            float(opts.params.get("follow", {}).get("setpoint", 0.5)),
         )
         metrics["seed"] = opts.seed
         metrics["mode"] = opts.mode

@@ -30,9 +30,9 @@ def test_multi_robot_table_scopes_names_and_seeds():
 
 
 def test_table_carries_params_and_start():
-    opts = StackOptions(params={"follow": {"set_point": "0.6"}}, start=(1.0, 2.0, 0.5))
+    opts = StackOptions(params={"follow": {"setpoint": "0.6"}}, start=(1.0, 2.0, 0.5))
     table = {s.name: s for s in build_table(opts)}
-    assert "set_point=0.6" in table["follow"].args
+    assert "setpoint=0.6" in table["follow"].args
     assert "1.0,2.0,0.5" in table["sim"].args
 
 
