@@ -5,6 +5,9 @@ fields plus ``"type": <class name>``. Decoding finds the class by that tag, chec
 type, that floats are finite, list lengths, and the class's own ``validate()``; anything wrong
 raises ``DecodeError`` (one error type for all bad input). Construction runs the same checks, so
 a bad message cannot be sent either.
+
+The checks are compiled once per class from its type hints into small functions, because every
+message on the control loop's hot path is built and decoded several times a tick.
 """
 
 from __future__ import annotations
@@ -13,6 +16,7 @@ import dataclasses
 import math
 import types
 import typing
+from collections.abc import Callable
 from typing import Any, TypeVar
 
 import msgpack
@@ -22,10 +26,13 @@ MAX_LIST = 2_000_000
 
 MAX_STR = 4096
 
-_REGISTRY: dict[str, type] = {}
-_HINTS: dict[type, list[tuple[str, Any]]] = {}
-
 T = TypeVar("T")
+Checker = Callable[[Any, str], Any]
+"""Takes a value and its path (for the error message); returns it converted, or raises."""
+
+_REGISTRY: dict[str, type] = {}
+_SPECS: dict[type, tuple[tuple[str, Checker, Callable | None], ...]] = {}
+_NAMES: dict[type, frozenset[str]] = {}
 
 
 class DecodeError(ValueError):
@@ -36,13 +43,16 @@ def message(cls: type[T]) -> type[T]:
     """Class decorator: make ``cls`` a checked dataclass and register it with the codec."""
     if cls.__name__ in _REGISTRY:
         raise TypeError(f"message type {cls.__name__} registered twice")
-    user_post = getattr(cls, "validate", None)
+    user_validate = getattr(cls, "validate", None)
 
     def __post_init__(self):
-        for name, hint in _hints(type(self)):
-            setattr(self, name, _check(getattr(self, name), hint, name))
-        if user_post is not None:
-            user_post(self)
+        for name, check, _ in _spec(type(self)):
+            value = getattr(self, name)
+            checked = check(value, name)
+            if checked is not value:
+                setattr(self, name, checked)
+        if user_validate is not None:
+            user_validate(self)
 
     cls.__post_init__ = __post_init__  # before dataclass(), so its __init__ calls it
     cls = dataclasses.dataclass(cls)
@@ -55,89 +65,142 @@ def registered() -> dict[str, type]:
     return dict(_REGISTRY)
 
 
-def _hints(cls: type) -> list[tuple[str, Any]]:
-    hints = _HINTS.get(cls)
-    if hints is None:
-        resolved = typing.get_type_hints(cls)
-        hints = [(f.name, resolved[f.name]) for f in dataclasses.fields(cls)]
-        _HINTS[cls] = hints
-    return hints
+def _spec(cls: type) -> tuple[tuple[str, Checker, Callable | None], ...]:
+    """(field name, checker, to-plain converter or None) per field, compiled on first use."""
+    spec = _SPECS.get(cls)
+    if spec is None:
+        hints = typing.get_type_hints(cls)
+        spec = tuple(
+            (f.name, _checker(hints[f.name]), _plainer(hints[f.name]))
+            for f in dataclasses.fields(cls)
+        )
+        _SPECS[cls] = spec
+    return spec
 
 
-def _check(value: Any, hint: Any, path: str) -> Any:
-    """Return ``value`` converted to ``hint`` (lists, nested messages) or raise DecodeError."""
-    if hint is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise DecodeError(f"{path}: expected a number, got {type(value).__name__}")
-        value = float(value)
-        if not math.isfinite(value):
-            raise DecodeError(f"{path}: not finite ({value})")
-        return value
-    if hint is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise DecodeError(f"{path}: expected an integer, got {type(value).__name__}")
-        return value
-    if hint is bool:
-        if not isinstance(value, bool):
-            raise DecodeError(f"{path}: expected a bool, got {type(value).__name__}")
-        return value
-    if hint is str:
-        if not isinstance(value, str):
-            raise DecodeError(f"{path}: expected a string, got {type(value).__name__}")
-        if len(value) > MAX_STR:
-            raise DecodeError(f"{path}: string longer than {MAX_STR}")
-        return value
+def _names(cls: type) -> frozenset[str]:
+    names = _NAMES.get(cls)
+    if names is None:
+        names = _NAMES[cls] = frozenset(n for n, _, _ in _spec(cls)) | {"type"}
+    return names
+
+
+# checkers ------------------------------------------------------------------------------------
+def _check_float(v: Any, path: str) -> float:
+    if type(v) is not float:
+        if type(v) is not int:
+            raise DecodeError(f"{path}: expected a number, got {type(v).__name__}")
+        v = float(v)
+    if not math.isfinite(v):
+        raise DecodeError(f"{path}: not finite ({v})")
+    return v
+
+
+def _check_int(v: Any, path: str) -> int:
+    if type(v) is not int:
+        raise DecodeError(f"{path}: expected an integer, got {type(v).__name__}")
+    return v
+
+
+def _check_bool(v: Any, path: str) -> bool:
+    if type(v) is not bool:
+        raise DecodeError(f"{path}: expected a bool, got {type(v).__name__}")
+    return v
+
+
+def _check_str(v: Any, path: str) -> str:
+    if type(v) is not str:
+        raise DecodeError(f"{path}: expected a string, got {type(v).__name__}")
+    if len(v) > MAX_STR:
+        raise DecodeError(f"{path}: string longer than {MAX_STR}")
+    return v
+
+
+def _check_list_shell(v: Any, path: str) -> list:
+    if type(v) is not list:
+        if type(v) is not tuple:
+            raise DecodeError(f"{path}: expected a list, got {type(v).__name__}")
+        v = list(v)
+    if len(v) > MAX_LIST:
+        raise DecodeError(f"{path}: list longer than {MAX_LIST}")
+    return v
+
+
+def _check_float_list(v: Any, path: str) -> list[float]:
+    v = _check_list_shell(v, path)
+    if all(type(x) is float for x in v) and math.isfinite(sum(v)):
+        return v  # the common case: already floats, all finite, no copy
+    return [_check_float(x, f"{path}[{i}]") for i, x in enumerate(v)]
+
+
+def _checker(hint: Any) -> Checker:
+    simple = {float: _check_float, int: _check_int, bool: _check_bool, str: _check_str}
+    if hint in simple:
+        return simple[hint]
     origin = typing.get_origin(hint)
     if origin is types.UnionType or origin is typing.Union:
-        args = [a for a in typing.get_args(hint) if a is not type(None)]
-        if value is None:
-            return None
-        return _check(value, args[0], path)
+        (inner,) = [a for a in typing.get_args(hint) if a is not type(None)]
+        check = _checker(inner)
+        return lambda v, path: None if v is None else check(v, path)
     if origin is list:
-        if not isinstance(value, (list, tuple)):
-            raise DecodeError(f"{path}: expected a list, got {type(value).__name__}")
-        if len(value) > MAX_LIST:
-            raise DecodeError(f"{path}: list longer than {MAX_LIST}")
         (item,) = typing.get_args(hint)
-        if item is float:  # fast path for the big numeric lists
-            try:
-                out = [float(v) for v in value]
-            except (TypeError, ValueError):
-                raise DecodeError(f"{path}: expected a list of numbers") from None
-            if any(isinstance(v, (bool, str, bytes)) for v in value):
-                raise DecodeError(f"{path}: expected a list of numbers")
-            if not all(math.isfinite(v) for v in out):
-                raise DecodeError(f"{path}: holds a value that is not finite")
-            return out
-        return [_check(v, item, f"{path}[{i}]") for i, v in enumerate(value)]
+        if item is float:
+            return _check_float_list
+        check = _checker(item)
+
+        def check_list(v, path):
+            v = _check_list_shell(v, path)
+            return [check(x, f"{path}[{i}]") for i, x in enumerate(v)]
+
+        return check_list
     if dataclasses.is_dataclass(hint):
-        if isinstance(value, hint):
-            return value
-        if not isinstance(value, dict):
-            raise DecodeError(f"{path}: expected a {hint.__name__} map")
-        return _build(hint, value, path)
-    raise TypeError(f"{path}: codec cannot handle field type {hint!r}")
+
+        def check_nested(v, path):
+            if isinstance(v, hint):
+                return v
+            if not isinstance(v, dict):
+                raise DecodeError(f"{path}: expected a {hint.__name__} map")
+            return _build(hint, v, path)
+
+        return check_nested
+    raise TypeError(f"codec cannot handle field type {hint!r}")
+
+
+# to plain msgpack-able values --------------------------------------------------------------
+def _plainer(hint: Any) -> Callable | None:
+    """A converter for fields holding messages; None where the value is already plain."""
+    origin = typing.get_origin(hint)
+    if origin is types.UnionType or origin is typing.Union:
+        (inner,) = [a for a in typing.get_args(hint) if a is not type(None)]
+        conv = _plainer(inner)
+        return None if conv is None else (lambda v: None if v is None else conv(v))
+    if origin is list:
+        conv = _plainer(typing.get_args(hint)[0])
+        return None if conv is None else (lambda v: [conv(x) for x in v])
+    if dataclasses.is_dataclass(hint):
+        return _to_plain
+    return None
+
+
+def _to_plain(msg: Any) -> dict:
+    return {
+        name: (value if conv is None else conv(value))
+        for name, _, conv in _spec(type(msg))
+        for value in (getattr(msg, name),)
+    }
 
 
 def _build(cls: type[T], fields: dict, path: str) -> T:
-    names = {n for n, _ in _hints(cls)}
-    unknown = set(fields) - names - {"type"}
+    unknown = fields.keys() - _names(cls)
     if unknown:
         raise DecodeError(f"{path}: unknown field(s) {sorted(map(str, unknown))}")
     try:
-        return cls(**{k: v for k, v in fields.items() if k != "type"})
+        fields.pop("type", None)  # the dict is the decoder's own: safe to change
+        return cls(**fields)
     except TypeError as exc:  # missing fields
         raise DecodeError(f"{path}: {exc}") from None
     except DecodeError as exc:
         raise DecodeError(f"{path}.{exc}" if path != cls.__name__ else str(exc)) from None
-
-
-def _to_plain(value: Any) -> Any:
-    if dataclasses.is_dataclass(value):
-        return {f.name: _to_plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
-    if isinstance(value, list):
-        return [_to_plain(v) for v in value] if value and not isinstance(value[0], float) else value
-    return value
 
 
 def encode(msg: Any) -> bytes:
@@ -153,13 +216,13 @@ def encode(msg: Any) -> bytes:
 def decode(data: bytes | bytearray | memoryview, expected: type[T] | None = None) -> T:
     """Parse bytes into a message, checking everything; ``expected`` restricts the type."""
     try:
-        plain = msgpack.unpackb(bytes(data), raw=False, strict_map_key=True)
+        plain = msgpack.unpackb(data, raw=False, strict_map_key=True)
     except Exception as exc:  # msgpack raises several unrelated types
         raise DecodeError(f"not msgpack: {exc}") from None
-    if not isinstance(plain, dict):
+    if type(plain) is not dict:
         raise DecodeError(f"expected a map, got {type(plain).__name__}")
     tag = plain.get("type")
-    cls = _REGISTRY.get(tag) if isinstance(tag, str) else None
+    cls = _REGISTRY.get(tag) if type(tag) is str else None
     if cls is None:
         raise DecodeError(f"unknown message type {tag!r}")
     if expected is not None and cls is not expected:
