@@ -87,8 +87,8 @@ def _names(cls: type) -> frozenset[str]:
 
 # checkers ------------------------------------------------------------------------------------
 def _check_float(v: Any, path: str) -> float:
-    if type(v) is not float:
-        if type(v) is not int:
+    if type(v) is not float:  # ints and numpy floats are welcome, bools are not
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
             raise DecodeError(f"{path}: expected a number, got {type(v).__name__}")
         v = float(v)
     if not math.isfinite(v):

@@ -134,3 +134,14 @@ def test_sonar_lengths_and_ranges_checked():
         m.Sonar("r0", 0, 0.0, [6.0], 5.0)
     with pytest.raises(DecodeError):
         m.Channel(0.0, strength=1.5)
+
+
+def test_numpy_floats_are_numbers_bools_are_not():
+    import numpy as np
+
+    odom = m.Odom("r0", 1, np.float64(0.1), np.float64(1.0), 2.0, 0.5, 0.1, 0.0, 1, 2, False)
+    assert type(odom.t) is float and decode(encode(odom)) == odom
+    sonar = m.Sonar("r0", 1, 0.1, list(np.ones(16)), 5.0)
+    assert all(type(r) is float for r in sonar.ranges)
+    with pytest.raises(DecodeError, match="expected a number"):
+        m.Pose("r0", 1, 0.1, True, 0.0, 0.0)
