@@ -104,9 +104,9 @@ def snapshot(client, keys) -> MapSnapshot:
     return snaps[0]
 
 
-# measured (seed 1, one lap; docs/mapper.md): ray sonar with --no-grid: 2075 points, median
-# 0.014 m, p95 0.035 m, coverage 0.82, false 0.0; cone sonar with the grid (the default): 1739
-# points, median 0.021 m, p95 0.079 m, coverage 0.64, false 0.0.
+# measured (seed 1, one lap; docs/mapper.md): ray sonar with --no-grid: 2035 points, median
+# 0.014 m, p95 0.035 m, coverage 0.83, false 0.0; cone sonar with the grid (the default): 1673
+# points, median 0.021 m, p95 0.064 m, coverage 0.61, false 0.0.
 # Thresholds leave room for other seeds and sim changes but not for the cone sonar's points on
 # the transducer axis (median 0.158 m, coverage 0.41, false 0.89 over the same lap).
 LIMITS = {
