@@ -2,6 +2,8 @@
 
 import math
 
+import pytest
+
 from brooks.messages import MapLines, MapPoints, Odom, Pose, RobotInfo, Sonar
 from brooks.robots import PEOPLEBOT as M
 from services.mapper.core import PAIR_WINDOW, Mapper, MapperOptions
@@ -80,3 +82,31 @@ def test_unpaired_sweeps_are_counted_and_reset_restarts():
     assert mp.unpaired == 1
     mp.on_odom(odom(5, 0.3))  # tick went back: a simulator reset
     assert mp.resets == 1 and mp.dr.pose == (1.0, 2.0, 0.0)
+
+
+def test_grid_points_wait_lie_on_the_wall_and_are_what_is_published():
+    mp = Mapper(info(), MapperOptions(batch=3, every=1, line_every=1))  # the grid is the default
+    msgs = []
+    for k in range(40):
+        msgs += mp.on_sonar(sonar(k))
+        msgs += mp.on_odom(odom(k, 0.05 * k))
+    batches = [m for m in msgs if isinstance(m, MapPoints)]
+    assert batches and batches[0].tick >= mp.gridpts.delay  # judged a few sweeps later
+    assert [b.seq for b in batches] == list(range(len(batches)))
+    ys = [y for b in batches for y in b.xy[1::2]]
+    assert all(abs(y - 3.0) < 0.04 for y in ys)  # on the wall at y = 3 (within the arc's band)
+    assert mp.gridpts.accepted == len(ys) + mp.batcher.pending  # the rest wait for a batch
+    snap = mp.snapshot()
+    assert snap.xy == [v for b in batches for v in b.xy]  # the snapshot is the published points
+    lines = mp.lines_due(40, 4.0)
+    assert isinstance(lines, MapLines) and len(lines.lines) == 4
+    assert abs(lines.lines[1] - 3.0) < 0.03 and abs(lines.lines[3] - 3.0) < 0.03
+
+
+def test_cli_rejects_bad_grid_flags():
+    from services.mapper.service import cli
+
+    for argv in (["--grid-res", "0"], ["--grid-cone", "180"], ["--grid-cone", "-5"]):
+        with pytest.raises(SystemExit) as exc:
+            cli(argv)
+        assert exc.value.code == 2
