@@ -24,6 +24,12 @@ import math
 import numpy as np
 
 
+def clean_ranges(ranges, max_range: float) -> np.ndarray:
+    """Ranges (T,) m as floats: NaN or infinite reads as no echo, negative as 0."""
+    d = np.asarray(ranges, dtype=float).ravel()
+    return np.clip(np.where(np.isfinite(d), d, max_range), 0.0, None)
+
+
 class OccupancyGrid:
     """Log-odds occupancy of square cells of ``res`` m; 0 = unknown, > 0 occupied."""
 
@@ -58,7 +64,7 @@ class OccupancyGrid:
         """Add one sweep: transducer origins (T, 2) and headings (T,) in the world, ranges (T,)."""
         o = np.asarray(origins, dtype=float).reshape(-1, 2)
         h = np.asarray(headings, dtype=float).ravel()
-        d = np.asarray(ranges, dtype=float).ravel()
+        d = clean_ranges(ranges, max_range)
         if not len(d):
             return
         echo = d < max_range
@@ -70,7 +76,7 @@ class OccupancyGrid:
         b0 = i0.min(axis=0)  # the window that holds every beam of the sweep
         bw, bh = int(i1[:, 0].max() - b0[0]) + 1, int(i1[:, 1].max() - b0[1]) + 1
         near = np.where(echo, np.maximum(d - self.band, 0.0), reach)
-        f, v = self._samples(o, h, near, d[echo], echo, b0, bw)
+        f, v = self._samples(o, h, near, d[echo], echo, b0, bw, bh)
         add = np.bincount(f, v, minlength=bw * bh)
         win = self.logodds[b0[1] : b0[1] + bh, b0[0] : b0[0] + bw]
         np.clip(win + add.reshape(bh, bw), -self.clamp, self.clamp, out=win, casting="unsafe")
@@ -93,10 +99,10 @@ class OccupancyGrid:
         self._tpl = (r, np.cos(a), np.sin(a), weight)
         return self._tpl
 
-    def _samples(self, o, h, near, d_echo, echo, b0, bw):
+    def _samples(self, o, h, near, d_echo, echo, b0, bw, bh):
         """Window cell indices and log-odds changes of a sweep, from polar samples: each beam's
         free cone (a prefix of the template, nearest first) and its occupied arc (a sample per
-        cell). ``b0``, ``bw``: the window's first cell and width."""
+        cell). ``b0``, ``bw``, ``bh``: the window's first cell, width and height."""
         r, ca, sa, wt = self._template(float(near.max()))
         n = np.searchsorted(r, near)  # free samples of each beam
         beam = np.repeat(np.arange(len(near)), n)
@@ -119,7 +125,8 @@ class OccupancyGrid:
         x, y = np.concatenate((fx, ax)), np.concatenate((fy, ay))
         ix = np.floor((x - self.x0) / self.res).astype(int) - b0[0]
         iy = np.floor((y - self.y0) / self.res).astype(int) - b0[1]
-        return iy * bw + ix, np.concatenate((fv, av))
+        ok = (ix >= 0) & (ix < bw) & (iy >= 0) & (iy < bh)  # all of them: cheap insurance
+        return (iy * bw + ix)[ok], np.concatenate((fv, av))[ok]
 
     def at(self, xy) -> np.ndarray:
         """Log-odds at world points (N, 2), bilinear between cell centres; 0 outside the grid."""
@@ -154,11 +161,6 @@ class OccupancyGrid:
         best = (lo - 1e-6 * np.abs(a)[None, :]).argmax(axis=1)
         rows = np.arange(len(d))
         return np.column_stack((px[rows, best], py[rows, best])), lo[rows, best]
-
-    def occupied(self, threshold: float = 1.0) -> np.ndarray:
-        """Centres (N, 2) of the cells with log-odds above ``threshold``."""
-        iy, ix = np.nonzero(self.logodds > threshold)
-        return np.column_stack((self.x0 + (ix + 0.5) * self.res, self.y0 + (iy + 0.5) * self.res))
 
     def _boxes(self, o, h, reach):
         """Bounding boxes (T, 2) lo and hi of each beam's cone sector, padded by one cell."""
@@ -230,7 +232,7 @@ class GridPoints:
     def add(self, pose, ranges) -> tuple[np.ndarray, np.ndarray]:
         """Feed one sweep; return the points (N, 2) confirmed now and their transducers (N,)."""
         self.sweeps += 1
-        d = np.asarray(ranges, dtype=float)
+        d = clean_ranges(ranges, self.max_range)
         o, h = self.beams(pose)
         self.grid.update(o, h, d, self.max_range)
         idx = np.flatnonzero(d < self.max_range)

@@ -103,3 +103,9 @@ def test_points_wait_for_the_delay_and_carry_their_transducer():
     pts = np.vstack([o[0] for o in outs])
     assert len(pts) > 0 and set(idx.tolist()) == {0}  # transducer 1 never had an echo
     assert np.allclose(pts[:, 1], 1.1, atol=0.03)  # within the arc's band (0.75 cells)
+
+
+def test_odd_ranges_do_not_break_the_grid():
+    g = OccupancyGrid(res=0.05)
+    g.update([(0.0, 0.0)] * 3, [0.0, 1.0, 2.0], [-0.5, float("nan"), 0.0], 5.0)
+    assert np.isfinite(g.logodds).all() and g.beams == 3
