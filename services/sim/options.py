@@ -32,6 +32,7 @@ class SimOptions:
     odom_error: float | None = None  # fraction; None: the model's
     start: tuple[float, float, float] | None = None  # r0 pose, m m rad
     ticks: int = 0  # stop after this many ticks; 0: run until stopped
+    pause_at: int = 0  # pause (and keep serving) once this tick is published; 0: never
 
     def sim_config(self) -> SimConfig:
         return SimConfig(
@@ -122,6 +123,13 @@ def parser() -> argparse.ArgumentParser:
         help="r0's start pose, m, m, rad (default: the map's RobotHome)",
     )
     p.add_argument("--ticks", type=int, default=0, help="stop after N ticks (0: forever)")
+    p.add_argument(
+        "--pause-at",
+        type=int,
+        default=0,
+        metavar="N",
+        help="pause once tick N is published, so a run ends on an exact tick",
+    )
     p.add_argument("--log-level", default="INFO")
     busmod.add_bus_args(p)
     return p

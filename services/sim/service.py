@@ -35,6 +35,7 @@ class SimService:
         self.session, self.keys, self.sim, self.options = session, keys, sim, options
         self.lockstep = options.mode == "lockstep"
         self.paused = self.lockstep
+        self.pause_at = options.pause_at
         self.need_publish = True
         self.pending: dict[str, Command] = {}
         self.mismatched = 0  # commands whose robot field differs from their key
@@ -71,6 +72,9 @@ class SimService:
             busmod.put(p_odom, sim.odom(r))
             busmod.put(p_sonar, sim.sonar(r))
             busmod.put(p_truth, sim.truth(r))
+        if self.pause_at and sim.tick >= self.pause_at:
+            self.paused = True  # before the clock, which reports it
+            self.pause_at = 0  # once: a later resume runs on
         self.publish_clock()
 
     def publish_clock(self) -> None:
@@ -243,6 +247,8 @@ def _run_lockstep(svc: SimService, stop: threading.Event) -> None:
             waited_since = time.monotonic()
         for item in svc.inbox.drain():
             svc.take(item)
+        if svc.paused:  # --pause-at just paused it: hold this tick
+            continue
         if svc.answered() or time.monotonic() - waited_since > timeout:
             if not svc.answered():
                 log.debug("tick %d: lock-step timeout", svc.sim.tick)
@@ -259,8 +265,8 @@ def cli(argv: list[str]) -> int:
     p = parser()
     args = p.parse_args(argv)
     bus = busmod.bus_from_args(args, p)
-    if args.ticks < 0:
-        p.error("--ticks must be >= 0")
+    if args.ticks < 0 or args.pause_at < 0:
+        p.error("--ticks and --pause-at must be >= 0")
     fields = {k: v for k, v in vars(args).items() if k in SimOptions.__annotations__}
     options = SimOptions(**fields)
     try:

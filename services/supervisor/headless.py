@@ -16,6 +16,7 @@ import sys
 import threading
 import time
 import uuid
+from dataclasses import replace
 from pathlib import Path
 
 from brooks import bus
@@ -113,7 +114,8 @@ def experiment(
         metrics["mode"] = opts.mode
         metrics["map"] = opts.map
         if opts.mapper and world:
-            metrics.update(map_metrics(session, keys, world[0], robots, out))
+            last = (rec.first_tick or 0) + scenario.ticks
+            metrics.update(map_metrics(session, keys, world[0], robots, out, last))
         if scenario.expect:
             metrics["checks"] = evaluate(metrics, scenario.expect)
         write_outputs(out, metrics, truth)
@@ -126,13 +128,30 @@ def experiment(
         sup.stop.set()
 
 
-def map_metrics(session, keys, world: WorldInfo, robots: list[str], out: Path) -> dict:
+def final_snapshot(session, keys, robot: str, last_tick: int, timeout: float = 60.0):
+    """The mapper's snapshot once it has caught up with ``last_tick`` (it may lag the sim)."""
+    deadline = time.monotonic() + timeout
+    snap = None
+    while time.monotonic() < deadline:
+        snaps = bus.request(session, keys.map_snapshot(robot), None, MapSnapshot)
+        snap = snaps[0] if snaps else snap
+        if snap is not None and snap.tick >= last_tick:
+            return snap
+        time.sleep(0.2)
+    log.warning(
+        "mapper did not reach tick %d in %.0f s; using its map as it stands", last_tick, timeout
+    )
+    return snap
+
+
+def map_metrics(
+    session, keys, world: WorldInfo, robots: list[str], out: Path, last_tick: int
+) -> dict:
     from services.mapper.metrics import map_metrics as compute
 
-    snaps = bus.request(session, keys.map_snapshot(robots[0]), None, MapSnapshot)
-    if not snaps:
+    snap = final_snapshot(session, keys, robots[0], last_tick)
+    if snap is None:
         return {"map_points": 0}
-    snap = snaps[0]
     walls = [tuple(world.walls[i : i + 4]) for i in range(0, len(world.walls), 4)]
     try:
         from services.mapper.export import save_snapshot
@@ -214,6 +233,8 @@ def cli(argv: list[str]) -> int:
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
+    if opts.mode == "lockstep":  # end on exactly tick N, so the map is the same every run
+        opts = replace(opts, pause_at=ticks)
     scenario = Scenario(opts, ticks, base.description, base.expect)
     return main(scenario, args.out, stop)
 

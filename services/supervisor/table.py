@@ -31,6 +31,7 @@ class StackOptions:
     viewer: bool = True
     viewer_port: int = 8080
     lockstep_timeout: float = 2.0
+    pause_at: int = 0  # the sim pauses once this tick is published (brooks run, lock-step)
 
 
 @dataclass(frozen=True)
@@ -95,14 +96,16 @@ def build_table(opts: StackOptions) -> list[ServiceSpec]:
     ]
     if opts.start is not None:
         sim += ["--start", ",".join(repr(float(v)) for v in opts.start)]
+    if opts.pause_at:
+        sim += ["--pause-at", str(opts.pause_at)]
     if opts.odom_error is not None:
         sim += ["--odom-error", repr(opts.odom_error)]
     table = [ServiceSpec("sim", "sim", tuple(sim))]
     for i, robot in enumerate(robot_ids(opts.robots)):
         if opts.mapper:
-            table.append(
-                ServiceSpec(scoped("mapper", robot), "mapper", ("mapper", "--robot", robot), robot)
-            )
+            # the occupancy grid suits the cone sonar and blurs MobileSim's single ray
+            mapper = ("mapper", "--robot", robot) + (("--no-grid",) if opts.sonar == "ray" else ())
+            table.append(ServiceSpec(scoped("mapper", robot), "mapper", mapper, robot))
         for j, impl in enumerate(opts.behaviours):
             seed = opts.seed * 1000 + i * 100 + j
             table.append(behaviour_spec(impl, robot, seed, opts.params.get(impl)))

@@ -43,7 +43,7 @@ def brooks_run(out: Path, *args: str, timeout: float = 600) -> tuple[int, dict, 
 def test_same_seed_same_trace(tmp_path):
     args = ("--map", "arena", "--ticks", "300", "--seed", "7", "--mode", "lockstep")
     code_a, metrics, log_a = brooks_run(tmp_path / "a", *args)
-    code_b, _, log_b = brooks_run(tmp_path / "b", *args)
+    code_b, metrics_b, log_b = brooks_run(tmp_path / "b", *args)
     assert code_a == 0 and code_b == 0, log_a + log_b
     assert METRIC_KEYS <= set(metrics)
     assert metrics["ticks"] == 300 and metrics["sim_time_s"] == pytest.approx(30.0)
@@ -51,6 +51,10 @@ def test_same_seed_same_trace(tmp_path):
     assert trace_a.count("\n") == 302  # header + ticks 0..300
     assert trace_a == (tmp_path / "b" / "trace.csv").read_text()
     assert metrics["distance_m"] > 0.5  # the robot did drive
+    # the whole result repeats, the map included (the run ends on exactly tick 300)
+    assert metrics["map_points"] > 100
+    del metrics["wall_time_s"], metrics_b["wall_time_s"]
+    assert metrics == metrics_b
 
 
 @pytest.mark.timeout(900)
