@@ -155,12 +155,21 @@ def put(pub, msg: Any) -> None:
 class Inbox:
     """A subscriber handler: decode each sample, queue ``(key, message)``, count rejects.
 
-    Runs on Zenoh's thread and never blocks; the service reads ``inbox.queue``.
+    Runs on Zenoh's thread and never blocks; the service reads ``inbox.queue``. With
+    ``on_message`` each accepted ``(key, message)`` goes to ``on_message(key, msg)`` on Zenoh's
+    thread instead of the queue: one thread wake-up less per message, for a handler that is short
+    and does its own locking (callbacks may run on several threads at once).
     """
 
-    def __init__(self, expected: type | tuple[type, ...] | None = None, name: str = "inbox"):
+    def __init__(
+        self,
+        expected: type | tuple[type, ...] | None = None,
+        name: str = "inbox",
+        on_message=None,
+    ):
         self.expected = expected if isinstance(expected, tuple) or expected is None else (expected,)
         self.name = name
+        self.on_message = on_message
         self.queue: queue.SimpleQueue = queue.SimpleQueue()
         self.accepted = 0
         self.rejected = 0
@@ -181,7 +190,13 @@ class Inbox:
             return
         with self._lock:
             self.accepted += 1
-        self.queue.put((key, msg))
+        if self.on_message is None:
+            self.queue.put((key, msg))
+            return
+        try:
+            self.on_message(key, msg)
+        except Exception:  # a handler bug must not kill Zenoh's thread
+            log.exception("%s: handler failed on %s", self.name, key)
 
     def get(self, timeout: float | None = None):
         """Next ``(key, message)`` or None after ``timeout`` seconds."""

@@ -114,17 +114,61 @@ def default_deadline(world: WorldInfo) -> float:
     return LOCKSTEP_DEADLINE_S if world.mode == "lockstep" else world.dt / 2.0
 
 
+class Desk:
+    """The Zenoh side of an ``Arbiter``: files each message and publishes what is due at once.
+
+    Called on Zenoh's thread (``Inbox`` ``on_message``), so the command leaves as the last desire
+    arrives, without waking a second thread; the main thread calls ``tick`` every 10 ms for
+    deadlines and liveliness changes. The lock serialises the two and keeps commands in order.
+    """
+
+    def __init__(self, live: zbus.Liveliness):
+        self.live = live
+        self.arb: Arbiter | None = None
+        self.pubs = None
+        self.lock = threading.Lock()
+
+    def start(self, arb: Arbiter, cmd_pub, status_pub) -> None:
+        with self.lock:
+            self.arb, self.pubs = arb, (cmd_pub, status_pub)
+
+    def close(self) -> None:
+        with self.lock:
+            self.arb = None
+
+    def __call__(self, key: str, msg) -> None:
+        with self.lock:
+            if self.arb is None:
+                return
+            if isinstance(msg, Sonar):
+                self.arb.on_sonar(msg.tick, msg.t, time.monotonic())
+            elif not self.arb.on_desire(last_chunk(key), msg):
+                return  # ignored: nothing new can be due
+            self._publish_due()
+
+    def tick(self) -> None:
+        with self.lock:
+            if self.arb is not None:
+                self._publish_due()
+
+    def _publish_due(self) -> None:
+        for cmd, status in self.arb.due(time.monotonic(), self.live.names):
+            zbus.put(self.pubs[0], cmd)
+            zbus.put(self.pubs[1], status)
+
+
 def main(bus: zbus.BusConfig, options: ArbiterOptions, stop: threading.Event | None = None) -> int:
     """Arbitrate for one robot until ``stop`` is set."""
     stop = stop or threading.Event()
     keys, robot = bus.keys, options.robot
-    inbox = zbus.Inbox((Sonar, Desire), name=f"arbiter.{robot}")
     with zbus.open_session(bus) as session:
+        live = zbus.Liveliness(session, keys.alive_behaviours(robot))
+        desk = Desk(live)
+        inbox = zbus.Inbox((Sonar, Desire), name=f"arbiter.{robot}", on_message=desk)
         subs = [
             session.declare_subscriber(keys.sonar(robot), inbox),
             session.declare_subscriber(keys.desires(robot), inbox),
         ]
-        live = zbus.Liveliness(session, keys.alive_behaviours(robot))
         world = None
         while world is None and not stop.is_set():
             world = query(session, keys.world(), WorldInfo)
@@ -133,9 +177,11 @@ def main(bus: zbus.BusConfig, options: ArbiterOptions, stop: threading.Event | N
         if world is None:
             return 0
         deadline = options.deadline if options.deadline is not None else default_deadline(world)
-        arb = Arbiter(robot, deadline)
-        cmd_pub = zbus.publisher(session, keys.cmd(robot))
-        status_pub = zbus.publisher(session, keys.arbiter_status(robot))
+        desk.start(
+            Arbiter(robot, deadline),
+            zbus.publisher(session, keys.cmd(robot)),
+            zbus.publisher(session, keys.arbiter_status(robot)),
+        )
         tokens = [
             session.liveliness().declare_token(keys.alive(f"arbiter.{robot}")),
             session.liveliness().declare_token(keys.alive_controller(robot, "arbiter")),
@@ -147,16 +193,9 @@ def main(bus: zbus.BusConfig, options: ArbiterOptions, stop: threading.Event | N
             world.dt,
             deadline,
         )
-        while not stop.is_set():
-            first = inbox.get(timeout=0.01)
-            for key, msg in [first, *inbox.drain()] if first is not None else []:
-                if isinstance(msg, Sonar):
-                    arb.on_sonar(msg.tick, msg.t, time.monotonic())
-                else:
-                    arb.on_desire(last_chunk(key), msg)
-            for cmd, status in arb.due(time.monotonic(), live.names):
-                zbus.put(cmd_pub, cmd)
-                zbus.put(status_pub, status)
+        while not stop.wait(0.01):
+            desk.tick()
+        desk.close()
         for tok in tokens:
             tok.undeclare()
         live.undeclare()

@@ -5,7 +5,8 @@
 ``<ns>/<robot>/info`` (retrying until the simulator answers), then declares its liveliness
 tokens ``<ns>/alive/<NAME>.<robot>`` and ``<ns>/<robot>/alive/behaviour/<NAME>``: "live" means
 "will answer". Each tick for which it holds both odom and sonar it steps the behaviour and
-publishes ``<ns>/<robot>/desire/<NAME>``, an explicit no-opinion Desire included.
+publishes ``<ns>/<robot>/desire/<NAME>``, an explicit no-opinion Desire included; this runs in
+the subscriber callback (``Stepper``), the main thread only waits for stop.
 """
 
 from __future__ import annotations
@@ -103,12 +104,59 @@ def fetch_info(session, keys, robot: str, stop: threading.Event) -> RobotInfo | 
     return None
 
 
+class Stepper:
+    """Steps the behaviour on each complete (odom, sonar) pair and publishes its desire.
+
+    Called on Zenoh's thread (``Inbox`` ``on_message``), so the desire leaves without waking a
+    second thread; the lock serialises the odom and sonar callbacks, which may run on different
+    threads. Messages before ``start`` (RobotInfo not yet known) and after ``close`` are dropped.
+    """
+
+    def __init__(self, behaviour: Behaviour, robot: str):
+        self.behaviour, self.robot = behaviour, robot
+        self.info: RobotInfo | None = None
+        self.pub = None
+        self.pairer = Pairer()
+        self.failures = 0
+        self.lock = threading.Lock()
+
+    def start(self, info: RobotInfo, pub) -> None:
+        with self.lock:
+            self.info, self.pub = info, pub
+
+    def close(self) -> None:
+        with self.lock:
+            self.pub = None
+
+    def __call__(self, _key: str, msg) -> None:
+        with self.lock:
+            if self.pub is None:
+                return
+            pair = self.pairer.add(msg)
+            if pair is not None:
+                zbus.put(self.pub, self.step(*pair))
+
+    def step(self, odom: Odom, sonar: Sonar):
+        """The Desire answering ``sonar.tick`` (no opinion when the behaviour has none or fails)."""
+        b, robot, name = self.behaviour, self.robot, self.behaviour.name
+        try:
+            wish = b.update(Observation.from_messages(self.info, odom, sonar))
+            if wish is not None:
+                return wish.to_desire(robot, name, sonar.tick, sonar.t, b.priority, b.state)
+        except Exception:  # a behaviour bug costs one tick, not the service
+            self.failures += 1
+            if self.failures <= 10 or self.failures % 100 == 0:
+                log.exception("%s: update failed (#%d)", name, self.failures)
+        return no_opinion(robot, name, sonar.tick, sonar.t, b.priority, b.state)
+
+
 def main(bus: zbus.BusConfig, options: RunnerOptions, stop: threading.Event | None = None) -> int:
     """Run one behaviour until ``stop`` is set."""
     stop = stop or threading.Event()
     behaviour = build(options)
     name, robot, keys = behaviour.name, options.robot, bus.keys
-    inbox = zbus.Inbox((Odom, Sonar), name=f"{name}.{robot}")
+    stepper = Stepper(behaviour, robot)
+    inbox = zbus.Inbox((Odom, Sonar), name=f"{name}.{robot}", on_message=stepper)
     with zbus.open_session(bus) as session:
         subs = [
             session.declare_subscriber(keys.odom(robot), inbox),
@@ -119,40 +167,15 @@ def main(bus: zbus.BusConfig, options: RunnerOptions, stop: threading.Event | No
             return 0
         behaviour.setup(info)
         behaviour.initialise()
-        pub = zbus.publisher(session, keys.desire(robot, name))
+        stepper.start(info, zbus.publisher(session, keys.desire(robot, name)))
         tokens = [
             session.liveliness().declare_token(keys.alive(f"{name}.{robot}")),
             session.liveliness().declare_token(keys.alive_behaviour(robot, name)),
         ]
         log.info("%s (%s, priority %d) live for %s", name, options.impl, behaviour.priority, robot)
-        pairer, failures = Pairer(), 0
-        while not stop.is_set():
-            item = inbox.get(timeout=0.1)
-            if item is None:
-                continue
-            pair = pairer.add(item[1])
-            if pair is None:
-                continue
-            odom, sonar = pair
-            try:
-                wish = behaviour.update(Observation.from_messages(info, odom, sonar))
-                desire = (
-                    wish.to_desire(
-                        robot, name, sonar.tick, sonar.t, behaviour.priority, behaviour.state
-                    )
-                    if wish is not None
-                    else None
-                )
-            except Exception:  # a behaviour bug costs one tick, not the service
-                failures += 1
-                if failures <= 10 or failures % 100 == 0:
-                    log.exception("%s: update failed (#%d)", name, failures)
-                desire = None
-            if desire is None:
-                desire = no_opinion(
-                    robot, name, sonar.tick, sonar.t, behaviour.priority, behaviour.state
-                )
-            zbus.put(pub, desire)
+        while not stop.wait(0.5):
+            pass
+        stepper.close()
         behaviour.terminate()
         for tok in tokens:
             tok.undeclare()
