@@ -183,8 +183,6 @@ def test_lockstep_runs_with_the_same_seed_are_identical(router, client, services
     ],
 )
 def test_real_maps_load_and_start_at_robot_home(router, client, services, name, home):
-    if not (MAPS / name).exists():
-        pytest.skip("shared maps not present")
     start_sim(services, router, client, "--map", str(MAPS / name), "--mode", "lockstep")
     # a queryable can lag its process's liveliness token by a moment: ask until it answers
     (info,) = wait_for(

@@ -8,9 +8,12 @@ screenshot's pixels for the wall, robot and map-point colours.
 from __future__ import annotations
 
 import re
+import subprocess
+import sys
 import time
 from pathlib import Path
 
+import playwright.sync_api as playwright_api  # a dev dependency: never skipped
 import pytest
 from PIL import Image
 
@@ -19,8 +22,6 @@ from brooks.procs import Child, free_port
 from tests.conftest import wait_for
 from viewer import scene
 from viewer.headless import HIDE_NOTICES, count_colour, launch
-
-playwright_api = pytest.importorskip("playwright.sync_api")
 
 URL = re.compile(r"brooks viewer: (http://\S+)")
 
@@ -52,7 +53,7 @@ def start_stack(router, services, tmp_path) -> tuple[Child, str]:
     return child, wait_for(url, timeout=30, what="the viewer's URL in its log")
 
 
-@pytest.mark.timeout(150)
+@pytest.mark.timeout(300)
 def test_dashboard_shows_stack_kills_behaviour_and_draws(router, services, tmp_path):
     child, url = start_stack(router, services, tmp_path)
     with playwright_api.sync_playwright() as p:
@@ -88,6 +89,15 @@ def test_dashboard_shows_stack_kills_behaviour_and_draws(router, services, tmp_p
                 timeout=20_000,
             )
             assert "kill wander: ok" in page.inner_text("body")
+            # ... and `brooks ps` agrees
+            ps = subprocess.run(
+                [sys.executable, "-m", "brooks", "ps", *router.bus.to_args()],
+                capture_output=True,
+                text=True,
+                timeout=60,
+            )
+            rows = {r.split()[0]: r.split() for r in ps.stdout.splitlines()[1:]}
+            assert rows["wander"][4] == "stopped", ps.stdout + ps.stderr
             # pause and resume the simulation from the panel
             page.get_by_role("button", name="pause sim").click()
             page.wait_for_selector("text=/· paused ·/", timeout=10_000)

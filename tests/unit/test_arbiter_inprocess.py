@@ -18,8 +18,6 @@ WORLDS = ["arena", *(str(MAPS / m) for m in ("triangle.map", "ActivMediaLab.map"
 @pytest.mark.timeout(120)
 @pytest.mark.parametrize("world", WORLDS, ids=lambda w: Path(w).stem)
 def test_keeps_clear_and_every_behaviour_wins(world):
-    if world != "arena" and not Path(world).exists():
-        pytest.skip(f"{world} not found")
     s = run(world, ticks=6000, seed=1)
     assert s.ticks == 6000
     assert s.collisions == 0

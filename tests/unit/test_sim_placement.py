@@ -20,7 +20,6 @@ def test_r0_starts_at_robot_home():
     assert s.starts[0] == (1.5, 3.0, 0.0)
 
 
-@pytest.mark.skipif(not MAPS.exists(), reason="shared maps not present")
 def test_triangle_home():
     s = Simulator(load_map(MAPS / "triangle.map"))
     x, y, th = s.starts[0]
