@@ -195,7 +195,7 @@ class Stack:
         self.port = free_port()
         self.ns = f"bench{uuid.uuid4().hex[:6]}"
         self.router = bus.open_session(bus.router_bus(self.port, self.ns))
-        self.client = bus.client_bus(self.port, self.ns)
+        self.client = bus.peer_bus(self.port, self.ns)  # as brooks run
         self.keys = self.client.keys
         self.procs: list = []
         self.tick = 0  # newest clock tick seen (the callback only stores an int)

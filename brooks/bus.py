@@ -133,6 +133,21 @@ def client_bus(port: int, namespace: str = DEFAULT_NAMESPACE) -> BusConfig:
     return BusConfig(connect=[f"tcp/127.0.0.1:{port}"], namespace=namespace)
 
 
+def peer_bus(port: int, namespace: str = DEFAULT_NAMESPACE) -> BusConfig:
+    """Config of a peer that joins through the router at 127.0.0.1:port.
+
+    It listens on a free loopback port, which the router gossips to the other peers, so data
+    goes process to process (one hop, not two via the router); the router stays for discovery,
+    queryables and liveliness. Multicast stays off.
+    """
+    return BusConfig(
+        connect=[f"tcp/127.0.0.1:{port}"],
+        listen=["tcp/127.0.0.1:0"],
+        mode="peer",
+        namespace=namespace,
+    )
+
+
 def open_session(bus: BusConfig) -> zenoh.Session:
     """Open a session; use it as ``with open_session(bus) as session:``."""
     return zenoh.open(zenoh_config(bus))

@@ -177,7 +177,7 @@ def main(scenario: Scenario, out: str | Path, stop: threading.Event | None = Non
     port = free_port()
     namespace = f"run{uuid.uuid4().hex[:8]}"
     router = bus.open_session(bus.router_bus(port, namespace))
-    client = bus.client_bus(port, namespace)
+    client = bus.peer_bus(port, namespace)
     table = build_table(scenario.options)
     sup = Supervisor(client, table, out / "logs")
     if stop is not None:
