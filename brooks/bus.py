@@ -253,6 +253,36 @@ def request(
     return out
 
 
+def fetch(session: zenoh.Session, key: str, expected: type, timeout: float = 2.0):
+    """The first reply on ``key`` that decodes as ``expected`` (no payload sent), or None.
+
+    Never raises: a Zenoh error while the router is away is logged at debug level.
+    """
+    try:
+        for reply in session.get(key, timeout=timeout):
+            if reply.ok is None:
+                continue
+            try:
+                return decode(reply.ok.payload.to_bytes(), expected)
+            except DecodeError as exc:
+                log.warning("bad reply on %s: %s", key, exc)
+    except Exception as exc:  # zenoh errors while the router is away
+        log.debug("get %s failed: %s", key, exc)
+    return None
+
+
+def fetch_until(
+    session: zenoh.Session, key: str, expected: type, stop: threading.Event, retry_s: float = 0.5
+):
+    """Ask ``key`` until it answers (services start in any order); None if ``stop`` is set."""
+    while not stop.is_set():
+        value = fetch(session, key, expected)
+        if value is not None:
+            return value
+        stop.wait(retry_s)
+    return None
+
+
 def serve(
     session: zenoh.Session, key: str, handler, expected: type | None = None, name: str = "queryable"
 ):

@@ -54,6 +54,33 @@ class RobotModel:
     sonar: tuple[tuple[float, float, float], ...] = SONAR_RING
     sonar_max_range: float = 5.0  # m, measured from the transducer face
 
+    def info(
+        self,
+        robot: str,
+        start: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        max_range: float | None = None,
+    ):
+        """This model as the ``RobotInfo`` message of robot ``robot`` starting at ``start``."""
+        from brooks.messages import RobotInfo  # local: messages must not depend on robots
+
+        return RobotInfo(
+            robot=robot,
+            model=self.name,
+            radius=self.radius,
+            wheelbase=self.wheelbase,
+            wheel_radius=self.wheel_radius,
+            ticks_per_rev=self.ticks_per_rev,
+            max_vel=self.max_vel,
+            max_rot_vel=self.max_rot_vel,
+            sonar_x=[s[0] for s in self.sonar],
+            sonar_y=[s[1] for s in self.sonar],
+            sonar_heading=[s[2] for s in self.sonar],
+            max_range=self.sonar_max_range if max_range is None else max_range,
+            start_x=start[0],
+            start_y=start[1],
+            start_theta=start[2],
+        )
+
     @property
     def metres_per_tick(self) -> float:
         """Wheel travel per encoder tick, m."""

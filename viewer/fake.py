@@ -26,7 +26,6 @@ from brooks.messages import (
     MapSnapshot,
     Pose,
     Reply,
-    RobotInfo,
     SimControl,
     Sonar,
     Truth,
@@ -65,23 +64,7 @@ class FakeStack:
         self.centre = ((x0 + x1) / 2, (y0 + y1) / 2)
         self.radius = max(0.5, min(x1 - x0, y1 - y0) / 4)
         m = PEOPLEBOT
-        self.info = RobotInfo(
-            robot="r0",
-            model=m.name,
-            radius=m.radius,
-            wheelbase=m.wheelbase,
-            wheel_radius=m.wheel_radius,
-            ticks_per_rev=m.ticks_per_rev,
-            max_vel=m.max_vel,
-            max_rot_vel=m.max_rot_vel,
-            sonar_x=[s[0] for s in m.sonar],
-            sonar_y=[s[1] for s in m.sonar],
-            sonar_heading=[s[2] for s in m.sonar],
-            max_range=m.sonar_max_range,
-            start_x=self.centre[0],
-            start_y=self.centre[1],
-            start_theta=0.0,
-        )
+        self.info = m.info("r0", (self.centre[0], self.centre[1], 0.0))
         self.queryables = [
             bus.serve(
                 session,

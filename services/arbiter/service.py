@@ -25,7 +25,6 @@ from brooks.keys import check_chunk, last_chunk
 from brooks.logs import setup_logging
 from brooks.messages import ArbiterStatus, BehaviourStatus, Command, Desire, Sonar, WorldInfo
 from services.arbiter.resolver import resolve
-from services.behaviours.runner import query
 
 log = logging.getLogger("brooks.arbiter")
 
@@ -169,11 +168,7 @@ def main(bus: zbus.BusConfig, options: ArbiterOptions, stop: threading.Event | N
             session.declare_subscriber(keys.sonar(robot), inbox),
             session.declare_subscriber(keys.desires(robot), inbox),
         ]
-        world = None
-        while world is None and not stop.is_set():
-            world = query(session, keys.world(), WorldInfo)
-            if world is None:
-                stop.wait(0.5)
+        world = zbus.fetch_until(session, keys.world(), WorldInfo, stop)
         if world is None:
             return 0
         deadline = options.deadline if options.deadline is not None else default_deadline(world)

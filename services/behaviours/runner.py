@@ -21,15 +21,12 @@ import threading
 from dataclasses import dataclass, field
 
 from brooks import bus as zbus
-from brooks.codec import DecodeError, decode
 from brooks.keys import check_chunk
 from brooks.logs import setup_logging
 from brooks.messages import Odom, RobotInfo, Sonar
 from services.behaviours.base import Behaviour, Observation, load_behaviour, no_opinion, registered
 
 log = logging.getLogger("brooks.behaviour")
-
-INFO_RETRY_S = 0.5
 
 
 @dataclass
@@ -78,30 +75,6 @@ def build(options: RunnerOptions) -> Behaviour:
     if options.seed is not None and "seed" in inspect.signature(cls.__init__).parameters:
         kwargs.setdefault("seed", options.seed)
     return cls(name=options.name or options.impl, priority=options.priority, **kwargs)
-
-
-def query(session, key: str, expected: type, timeout: float = 1.0):
-    """The first valid reply of a payload-less get on ``key``, or None."""
-    try:
-        for reply in session.get(key, timeout=timeout):
-            if reply.ok is not None:
-                try:
-                    return decode(reply.ok.payload.to_bytes(), expected)
-                except DecodeError as exc:
-                    log.warning("bad reply on %s: %s", key, exc)
-    except Exception as exc:  # zenoh errors while the router is away
-        log.debug("get %s failed: %s", key, exc)
-    return None
-
-
-def fetch_info(session, keys, robot: str, stop: threading.Event) -> RobotInfo | None:
-    """Ask the simulator for RobotInfo until it answers (None if stopped first)."""
-    while not stop.is_set():
-        info = query(session, keys.robot_info(robot), RobotInfo)
-        if info is not None:
-            return info
-        stop.wait(INFO_RETRY_S)
-    return None
 
 
 class Stepper:
@@ -162,7 +135,7 @@ def main(bus: zbus.BusConfig, options: RunnerOptions, stop: threading.Event | No
             session.declare_subscriber(keys.odom(robot), inbox),
             session.declare_subscriber(keys.sonar(robot), inbox),
         ]
-        info = fetch_info(session, keys, robot, stop)
+        info = zbus.fetch_until(session, keys.robot_info(robot), RobotInfo, stop)
         if info is None:
             return 0
         behaviour.setup(info)

@@ -16,40 +16,12 @@ import signal
 import threading
 
 from brooks import bus as zbus
-from brooks.codec import DecodeError, decode
 from brooks.keys import check_chunk
 from brooks.logs import setup_logging
 from brooks.messages import MapLines, MapPoints, Odom, Pose, RobotInfo, Sonar
 from services.mapper.core import Mapper, MapperOptions
 
 log = logging.getLogger("brooks.mapper")
-
-INFO_RETRY_S = 0.5
-
-
-def fetch(session, key: str, expected: type, timeout: float = 2.0):
-    """The first reply on ``key`` that decodes as ``expected`` (a request with no payload)."""
-    try:
-        for reply in session.get(key, timeout=timeout):
-            if reply.ok is None:
-                continue
-            try:
-                return decode(reply.ok.payload.to_bytes(), expected)
-            except DecodeError as exc:
-                log.warning("bad reply on %s: %s", key, exc)
-    except Exception as exc:  # zenoh errors while the router is away
-        log.debug("get %s failed: %s", key, exc)
-    return None
-
-
-def fetch_info(session, keys, robot: str, stop: threading.Event) -> RobotInfo | None:
-    """Ask the simulator for RobotInfo until it answers (None if stopped first)."""
-    while not stop.is_set():
-        info = fetch(session, keys.robot_info(robot), RobotInfo)
-        if info is not None:
-            return info
-        stop.wait(INFO_RETRY_S)
-    return None
 
 
 def main(bus: zbus.BusConfig, options: MapperOptions, stop: threading.Event | None = None) -> int:
@@ -62,7 +34,7 @@ def main(bus: zbus.BusConfig, options: MapperOptions, stop: threading.Event | No
             session.declare_subscriber(keys.odom(robot), inbox),
             session.declare_subscriber(keys.sonar(robot), inbox),
         ]
-        info = fetch_info(session, keys, robot, stop)
+        info = zbus.fetch_until(session, keys.robot_info(robot), RobotInfo, stop)
         if info is None:
             return 0
         mapper = Mapper(info, options)

@@ -210,25 +210,8 @@ class Simulator:
         )
 
     def robot_info(self, robot: str) -> RobotInfo:
-        m = self.model
         x, y, a = self.robots[robot].start
-        return RobotInfo(
-            robot=robot,
-            model=m.name,
-            radius=m.radius,
-            wheelbase=m.wheelbase,
-            wheel_radius=m.wheel_radius,
-            ticks_per_rev=m.ticks_per_rev,
-            max_vel=m.max_vel,
-            max_rot_vel=m.max_rot_vel,
-            sonar_x=[s[0] for s in m.sonar],
-            sonar_y=[s[1] for s in m.sonar],
-            sonar_heading=[s[2] for s in m.sonar],
-            max_range=self.config.sonar.max_range,
-            start_x=x,
-            start_y=y,
-            start_theta=wrap(a),
-        )
+        return self.model.info(robot, (x, y, wrap(a)), self.config.sonar.max_range)
 
     def world_info(self, mode: str = "lockstep") -> WorldInfo:
         return WorldInfo(

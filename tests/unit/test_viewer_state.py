@@ -40,24 +40,7 @@ def points(seq: int, n: int = 2) -> MapPoints:
 
 
 def info() -> RobotInfo:
-    m = PEOPLEBOT
-    return RobotInfo(
-        robot="r0",
-        model=m.name,
-        radius=m.radius,
-        wheelbase=m.wheelbase,
-        wheel_radius=m.wheel_radius,
-        ticks_per_rev=m.ticks_per_rev,
-        max_vel=m.max_vel,
-        max_rot_vel=m.max_rot_vel,
-        sonar_x=[s[0] for s in m.sonar],
-        sonar_y=[s[1] for s in m.sonar],
-        sonar_heading=[s[2] for s in m.sonar],
-        max_range=5.0,
-        start_x=0.0,
-        start_y=0.0,
-        start_theta=0.0,
-    )
+    return PEOPLEBOT.info("r0")
 
 
 def test_trail_and_plot_are_sampled_every_sample_dt_of_sim_time():
