@@ -65,6 +65,7 @@ class Mapper:
         self.lock = threading.Lock()  # the snapshot queryable reads from Zenoh's thread
         self.seq = 0  # next batch number
         self.tick = -1  # newest odometry tick
+        self.mapped = -1  # newest sweep whose points are in the map (what snapshots report)
         self.unpaired = 0  # sweeps dropped for want of odometry
         self.resets = 0
         self._sweeps = 0  # sonar sweeps seen (grid path; the batcher counts its own)
@@ -114,7 +115,7 @@ class Mapper:
         with self.lock:
             xy = self.lines.xy.ravel().tolist()
             flat = self.lines.segments().ravel().tolist()
-            return MapSnapshot(self.opt.robot, max(self.tick, 0), self.seq - 1, xy, flat)
+            return MapSnapshot(self.opt.robot, max(self.mapped, 0), self.seq - 1, xy, flat)
 
     def _restart(self, odom: Odom) -> None:
         """First odometry, or the tick went backwards (a simulator reset)."""
@@ -128,6 +129,8 @@ class Mapper:
             )
             self._poses.clear()
             self._sonar.clear()
+            with self.lock:
+                self.mapped = -1
         if odom.tick == 0 or self.tick >= 0:
             i = self.info
             self.dr.reset(i.start_x, i.start_y, i.start_theta, odom.left_ticks, odom.right_ticks)
@@ -138,6 +141,13 @@ class Mapper:
             self.dr.reset(odom.x, odom.y, odom.theta, odom.left_ticks, odom.right_ticks)
 
     def _points(self, sonar: Sonar, pose) -> list[MapPoints]:
+        try:
+            return self._map_sweep(sonar, pose)
+        finally:
+            with self.lock:
+                self.mapped = max(self.mapped, sonar.tick)
+
+    def _map_sweep(self, sonar: Sonar, pose) -> list[MapPoints]:
         out = []
         if self.gridpts is None:
             batches = self.batcher.add(pose, sonar.ranges)

@@ -110,3 +110,14 @@ def test_cli_rejects_bad_grid_flags():
         with pytest.raises(SystemExit) as exc:
             cli(argv)
         assert exc.value.code == 2
+
+
+def test_snapshot_tick_is_the_last_sweep_in_the_map():
+    """A snapshot taken between tick N's odometry and its sonar must not claim tick N."""
+    mp = Mapper(info(), MapperOptions(batch=3, every=1, line_every=1, grid=False))
+    mp.on_odom(odom(0, 0.0))
+    mp.on_sonar(sonar(0))
+    mp.on_odom(odom(1, 0.05))
+    assert mp.snapshot().tick == 0  # tick 1's sweep not mapped yet
+    mp.on_sonar(sonar(1))
+    assert mp.snapshot().tick == 1
