@@ -19,8 +19,10 @@ from services.mapper.ransac import LineMap
 
 log = logging.getLogger("brooks.mapper")
 
-PAIR_WINDOW = 50
-"""Ticks a sonar sweep (or a pose) is kept waiting for its partner."""
+PAIR_WINDOW = 1000
+"""Ticks a sonar sweep (or a pose) is kept waiting for its partner. Odometry and sonar arrive on
+separate subscriber threads, and on a loaded machine one can lag the other by over 100 ms, which
+in a fast lock-step run is more than 50 ticks; 1000 poses cost a few tens of kB."""
 
 
 @dataclass

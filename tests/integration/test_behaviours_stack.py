@@ -83,7 +83,7 @@ def test_stack_commands_every_tick_and_survives_a_killed_behaviour(services, rou
     wait_for(lambda: rec.pump() >= killed_at + 200, timeout=60, what="200 ticks after the kill")
     last = max(rec.cmds)
     assert set(range(killed_at, last + 1)) <= set(rec.cmds)  # no tick went unanswered
-    late = rec.status[last]
+    late = rec.status[max(k for k in rec.status if k <= last)]  # status follows its command
     rows = {b.name: b for b in late.behaviours}
     assert not rows["follow"].alive and rows["wander"].alive and rows["avoid"].alive
     assert late.winner in ("avoid", "wander")
