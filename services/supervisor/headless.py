@@ -20,6 +20,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from brooks import bus
+from brooks.codec import DecodeError, decode
 from brooks.logs import setup_logging
 from brooks.messages import ArbiterStatus, MapSnapshot, Odom, Truth, WorldInfo
 from brooks.procs import free_port
@@ -42,27 +43,42 @@ class Recorder:
         self.status: dict[tuple[str, int], ArbiterStatus] = {}
         self.done = threading.Event()
         self.first_tick: int | None = None
-        self.inbox = bus.Inbox((Truth, Odom, ArbiterStatus), "recorder")
+        self.inbox = bus.Inbox(Truth, "recorder")
+        self.raw: list[bytes] = []  # odom and status: decoded after the run, off the hot path
         self.subs = []
         for r in robots:
-            for key in (keys.truth(r), keys.odom(r), keys.arbiter_status(r)):
-                self.subs.append(session.declare_subscriber(key, self.inbox))
+            self.subs.append(session.declare_subscriber(keys.truth(r), self.inbox))
+            for key in (keys.odom(r), keys.arbiter_status(r)):
+                self.subs.append(
+                    session.declare_subscriber(key, lambda s: self.raw.append(s.payload.to_bytes()))
+                )
 
     def pump(self, timeout: float) -> None:
         item = self.inbox.get(timeout)
         while item is not None:
             _, msg = item
-            if isinstance(msg, Truth) and self.first_tick is None:
+            if self.first_tick is None:
                 self.first_tick = msg.tick
-            base = self.first_tick or 0
-            if msg.tick - base <= self.ticks:
-                table = {Truth: self.truth, Odom: self.odom, ArbiterStatus: self.status}
-                table[type(msg)][(msg.robot, msg.tick)] = msg
+            if msg.tick - self.first_tick <= self.ticks:
+                self.truth[(msg.robot, msg.tick)] = msg
             item = self.inbox.get(0)
         if self.first_tick is not None:
             last = self.first_tick + self.ticks
             if all((r, last) in self.truth for r in self.robots):
                 self.done.set()
+
+    def finish(self) -> None:
+        """Decode the recorded odometry and status of ticks first..first+ticks."""
+        base = self.first_tick or 0
+        for data in list(self.raw):
+            try:
+                msg = decode(data)
+            except DecodeError as exc:
+                log.warning("recorder: rejected a message: %s", exc)
+                continue
+            table = self.odom if isinstance(msg, Odom) else self.status
+            if isinstance(msg, (Odom, ArbiterStatus)) and msg.tick - base <= self.ticks:
+                table[(msg.robot, msg.tick)] = msg
 
     def close(self):
         for s in self.subs:
@@ -96,6 +112,7 @@ def experiment(
                 return
         wall = time.monotonic() - t0
         sim_control(session, keys, "pause")
+        rec.finish()
         world = bus.request(session, keys.world(), None, WorldInfo)
         dt = world[0].dt if world else 0.1
         from services.supervisor.metrics import run_metrics
