@@ -24,7 +24,7 @@ from brooks import bus as zbus
 from brooks.keys import check_chunk, last_chunk
 from brooks.logs import setup_logging
 from brooks.messages import ArbiterStatus, BehaviourStatus, Command, Desire, Sonar, WorldInfo
-from services.arbiter.resolver import resolve
+from services.arbiter.resolver import Resolution, resolve
 
 log = logging.getLogger("brooks.arbiter")
 
@@ -64,7 +64,7 @@ class Arbiter:
         self.seen[name] = (desire.priority, desire.state)
         return True
 
-    def due(self, now: float, live: set[str]) -> list[tuple[Command, ArbiterStatus]]:
+    def due(self, now: float, live: set[str]) -> list[Verdict]:
         """Resolve every open tick that is complete or past its deadline, oldest first.
 
         A newer open tick makes older ones due at once: their moment has passed.
@@ -79,33 +79,59 @@ class Arbiter:
             out.append(self._resolve(tick, t, live))
         return out
 
-    def _resolve(self, tick: int, t: float, live: set[str]) -> tuple[Command, ArbiterStatus]:
+    def _resolve(self, tick: int, t: float, live: set[str]) -> Verdict:
         got = {n: d for n, d in self.desires.get(tick, {}).items() if n in live}
         res = resolve(got.values())
         cmd = res.command(self.robot, tick, t, source="arbiter")
+        verdict = Verdict(self.robot, tick, t, cmd, res, got, frozenset(live), dict(self.seen))
+        self.resolved = tick
+        for d in (self.open, self.desires):
+            for k in [k for k in d if k <= tick]:
+                del d[k]
+        return verdict
+
+
+@dataclass
+class Verdict:
+    """One resolved tick: its command, and what its status is built from.
+
+    The status is built on demand (``status()``), after the command has left: nothing waits
+    for it, so it stays off the control loop's critical path.
+    """
+
+    robot: str
+    tick: int
+    t: float
+    cmd: Command
+    res: Resolution
+    got: dict[str, Desire]  # the desires that counted
+    live: frozenset[str]
+    seen: dict[str, tuple[int, str]]  # name -> (priority, state) last heard
+
+    def status(self) -> ArbiterStatus:
         rows = []
-        for name in sorted(live | set(self.seen)):
+        for name in sorted(self.live | set(self.seen)):
             prio, state = self.seen.get(name, (0, ""))
-            d = got.get(name)
+            d = self.got.get(name)
             rows.append(
                 BehaviourStatus(
                     name=name,
                     priority=d.priority if d else prio,
                     state=d.state if d else state,
-                    alive=name in live,
+                    alive=name in self.live,
                     answered=d is not None,
-                    active=name in res.active,
-                    suppressed=name in res.suppressed,
+                    active=name in self.res.active,
+                    suppressed=name in self.res.suppressed,
                 )
             )
-        status = ArbiterStatus(
-            robot=self.robot, tick=tick, t=t, winner=res.winner, behaviours=rows, cmd=cmd
+        return ArbiterStatus(
+            robot=self.robot,
+            tick=self.tick,
+            t=self.t,
+            winner=self.res.winner,
+            behaviours=rows,
+            cmd=self.cmd,
         )
-        self.resolved = tick
-        for d in (self.open, self.desires):
-            for k in [k for k in d if k <= tick]:
-                del d[k]
-        return cmd, status
 
 
 def default_deadline(world: WorldInfo) -> float:
@@ -151,9 +177,9 @@ class Desk:
                 self._publish_due()
 
     def _publish_due(self) -> None:
-        for cmd, status in self.arb.due(time.monotonic(), self.live.names):
-            zbus.put(self.pubs[0], cmd)
-            zbus.put(self.pubs[1], status)
+        for verdict in self.arb.due(time.monotonic(), self.live.names):
+            zbus.put(self.pubs[0], verdict.cmd)
+            zbus.put(self.pubs[1], verdict.status())
 
 
 def main(bus: zbus.BusConfig, options: ArbiterOptions, stop: threading.Event | None = None) -> int:

@@ -112,7 +112,7 @@ class Simulator:
         stale = [r.stale(self.t, cfg.watchdog) for r in robots]
         # Bodies can close by at most 2 * max_vel * dt in a tick: if every robot is further
         # than that from everything, nothing can touch and pymunk has nothing to do.
-        if self._clearance.min() > 2.0 * self.model.max_vel * cfg.dt + FREE_MARGIN:
+        if self.clearance().min() > 2.0 * self.model.max_vel * cfg.dt + FREE_MARGIN:
             for r, old in zip(robots, stale, strict=True):
                 r.coast(h, cfg.substeps, old)
         else:
@@ -148,18 +148,25 @@ class Simulator:
     # --- sensing ---------------------------------------------------------------------------
     def _sense(self) -> None:
         robots = list(self.robots.values())
-        poses = np.array([r.pose for r in robots])
+        self._poses = poses = np.array([r.pose for r in robots])
         w = self.world
         self._ranges = self.sonar_model.ranges(
-            poses, self._radii, w.segments, w.points, w.point_radius, self.rng
+            poses, self._radii, w.walls, w.points, w.point_radius, self.rng
         )
-        clear = w.distance(poses[:, :2]) - self.model.radius
-        if len(robots) > 1:
-            d = poses[:, None, :2] - poses[None, :, :2]
-            dist = np.sqrt((d * d).sum(axis=2)) + np.diag(np.full(len(robots), np.inf))
-            clear = np.minimum(clear, dist.min(axis=1) - 2.0 * self.model.radius)
-        self._clearance = clear
+        self._clearance = None  # computed when first asked: the sonar can leave before it
         self._index = {r.name: i for i, r in enumerate(robots)}
+
+    def clearance(self) -> np.ndarray:
+        """This tick's ground-truth clearance (N,), m: body edge to the nearest obstacle."""
+        if self._clearance is None:
+            poses, n = self._poses, len(self._poses)
+            clear = self.world.distance(poses[:, :2]) - self.model.radius
+            if n > 1:
+                d = poses[:, None, :2] - poses[None, :, :2]
+                dist = np.sqrt((d * d).sum(axis=2)) + np.diag(np.full(n, np.inf))
+                clear = np.minimum(clear, dist.min(axis=1) - 2.0 * self.model.radius)
+            self._clearance = clear
+        return self._clearance
 
     def ranges(self) -> np.ndarray:
         """This tick's sonar ranges (N, 16), m, robots in ``names`` order."""
@@ -205,7 +212,7 @@ class Simulator:
             theta=wrap(a),
             v=r.true_v,
             w=r.true_w,
-            clearance=float(self._clearance[self._index[robot]]),
+            clearance=float(self.clearance()[self._index[robot]]),
             collided=r.collided,
         )
 

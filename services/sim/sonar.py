@@ -16,6 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from services.sim.world import Segments
+
 CHUNK = 400_000
 """Largest rays x obstacles block evaluated at once (bounds memory to tens of MB)."""
 
@@ -45,33 +47,45 @@ class SonarParams:
         return np.linspace(-self.cone / 2.0, self.cone / 2.0, self.rays)
 
 
-def cast_segments(o: np.ndarray, d: np.ndarray, seg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def cast_segments(
+    o: np.ndarray, d: np.ndarray, seg: Segments | np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Nearest hit of rays (origins ``o``, unit directions ``d``, (R, 2)) on segments (S, 4).
 
-    Returns (range m, cos of incidence), inf range where nothing is hit.
+    Returns (range m, cos of incidence), inf range where nothing is hit. In-place arithmetic
+    keeps the number of small temporary arrays down; the results are those of the plain
+    formulas, bit for bit.
     """
+    s = seg if isinstance(seg, Segments) else Segments(seg)
     r = len(o)
     best_t = np.full(r, np.inf)
     best_c = np.ones(r)
-    if len(seg) == 0 or r == 0:
+    if len(s) == 0 or r == 0:
         return best_t, best_c
-    px, py = seg[:, 0], seg[:, 1]
-    ex, ey = seg[:, 2] - px, seg[:, 3] - py
-    elen = np.hypot(ex, ey)
-    step = max(1, CHUNK // len(seg))
+    px, py, ex, ey = s.px, s.py, s.ex, s.ey
+    step = max(1, CHUNK // len(s))
     for i in range(0, r, step):
         ox, oy = o[i : i + step, 0:1], o[i : i + step, 1:2]
         dx, dy = d[i : i + step, 0:1], d[i : i + step, 1:2]
-        denom = dx * ey - dy * ex
+        denom = dx * ey
+        denom -= dy * ex
         wx, wy = px - ox, py - oy
         with np.errstate(divide="ignore", invalid="ignore"):
-            t = (wx * ey - wy * ex) / denom
-            u = (wx * dy - wy * dx) / denom
-        t = np.where((np.abs(denom) > 1e-12) & (t > 0.0) & (u >= 0.0) & (u <= 1.0), t, np.inf)
-        k = np.argmin(t, axis=1)
+            t = wx * ey
+            t -= wy * ex
+            t /= denom  # along the ray, m
+            u = wx * dy
+            u -= wy * dx
+            u /= denom  # along the segment, 0..1
+        ok = np.abs(denom) > 1e-12
+        ok &= t > 0.0
+        ok &= u >= 0.0
+        ok &= u <= 1.0
+        t[~ok] = np.inf
+        k = t.argmin(axis=1)
         rows = np.arange(len(k))
         best_t[i : i + step] = t[rows, k]
-        best_c[i : i + step] = np.abs(denom[rows, k]) / elen[k]
+        best_c[i : i + step] = np.abs(denom[rows, k]) / s.length[k]
     return best_t, best_c
 
 
@@ -185,7 +199,7 @@ class SonarModel:
         self,
         poses: np.ndarray,
         radii: np.ndarray,
-        segments: np.ndarray,
+        segments: Segments | np.ndarray,
         points: np.ndarray,
         point_radius: float,
         rng: np.random.Generator,

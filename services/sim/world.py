@@ -19,14 +19,31 @@ POINT_RADIUS = 0.025
 """m: radius of the static circle that stands for one DATA point."""
 
 
-def point_segment_distance(xy: np.ndarray, seg: np.ndarray) -> np.ndarray:
+class Segments:
+    """Segments (S, 4) m, with the per-segment constants that ray casts and distances reuse.
+
+    Computed once per map rather than on every sonar sweep: at the control rate the set-up
+    of a few small numpy arrays costs as much as the maths itself.
+    """
+
+    def __init__(self, seg):
+        self.seg = np.asarray(seg, dtype=float).reshape(-1, 4)
+        self.px, self.py = self.seg[:, 0].copy(), self.seg[:, 1].copy()
+        self.ex, self.ey = self.seg[:, 2] - self.px, self.seg[:, 3] - self.py
+        self.length = np.hypot(self.ex, self.ey)
+        ee = self.ex * self.ex + self.ey * self.ey
+        self.inv_ee = np.where(ee > 0, 1.0 / np.where(ee > 0, ee, 1.0), 0.0)  # 1/length^2
+
+    def __len__(self) -> int:
+        return len(self.seg)
+
+
+def point_segment_distance(xy: np.ndarray, seg: Segments | np.ndarray) -> np.ndarray:
     """Distances (N, S) from points ``xy`` (N, 2) to segments ``seg`` (S, 4), m."""
-    px, py = seg[:, 0], seg[:, 1]
-    ex, ey = seg[:, 2] - px, seg[:, 3] - py
-    ee = ex * ex + ey * ey
-    inv = np.where(ee > 0, 1.0 / np.where(ee > 0, ee, 1.0), 0.0)
+    s = seg if isinstance(seg, Segments) else Segments(seg)
+    px, py, ex, ey = s.px, s.py, s.ex, s.ey
     dx, dy = xy[:, 0:1] - px, xy[:, 1:2] - py
-    u = np.clip((dx * ex + dy * ey) * inv, 0.0, 1.0)
+    u = np.clip((dx * ex + dy * ey) * s.inv_ee, 0.0, 1.0)
     cx, cy = dx - u * ex, dy - u * ey
     return np.sqrt(cx * cx + cy * cy)
 
@@ -56,6 +73,7 @@ class World:
         seg = np.array(data.lines, dtype=float).reshape(-1, 4)
         length = np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1])
         self.segments = seg[length > 1e-6]
+        self.walls = Segments(self.segments)
         self.points = np.array(data.points, dtype=float).reshape(-1, 2)
         self.point_radius = float(point_radius)
         (x0, y0), (x1, y1) = data.bounds()
@@ -80,7 +98,7 @@ class World:
         xy = np.asarray(xy, dtype=float).reshape(-1, 2)
         best = np.full(len(xy), np.inf)
         if len(self.segments):
-            best = np.minimum(best, point_segment_distance(xy, self.segments).min(axis=1))
+            best = np.minimum(best, point_segment_distance(xy, self.walls).min(axis=1))
         if len(self.points):
             for i in range(0, len(xy), 64):  # chunked: maps can hold tens of thousands of points
                 d = xy[i : i + 64, None, :] - self.points[None, :, :]

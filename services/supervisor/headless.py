@@ -33,7 +33,12 @@ log = logging.getLogger("brooks.run")
 
 
 class Recorder:
-    """Collects Truth, Odom and ArbiterStatus for ticks 0..ticks of every robot."""
+    """Collects Truth, Odom and ArbiterStatus for ticks 0..ticks of every robot.
+
+    Samples are kept as raw bytes on Zenoh's thread and decoded after the run (``finish``), so
+    recording costs the control loop almost no CPU. Only each Truth's tick is read as it comes,
+    to see when the last tick of every robot is in (``done``).
+    """
 
     def __init__(self, session, keys, robots: list[str], ticks: int):
         self.ticks = ticks
@@ -43,46 +48,62 @@ class Recorder:
         self.status: dict[tuple[str, int], ArbiterStatus] = {}
         self.done = threading.Event()
         self.first_tick: int | None = None
-        self.inbox = bus.Inbox(Truth, "recorder")
-        self.raw: list[bytes] = []  # odom and status: decoded after the run, off the hot path
+        self.received = 0  # Truth samples so far (progress, for the idle check)
+        self.raw: list[bytes] = []
+        self._finished: set[str] = set()  # robots whose last tick is in
+        self._lock = threading.Lock()
         self.subs = []
         for r in robots:
-            self.subs.append(session.declare_subscriber(keys.truth(r), self.inbox))
+            self.subs.append(session.declare_subscriber(keys.truth(r), self._on_truth(r)))
             for key in (keys.odom(r), keys.arbiter_status(r)):
                 self.subs.append(
                     session.declare_subscriber(key, lambda s: self.raw.append(s.payload.to_bytes()))
                 )
 
-    def pump(self, timeout: float) -> None:
-        item = self.inbox.get(timeout)
-        while item is not None:
-            _, msg = item
-            if self.first_tick is None:
-                self.first_tick = msg.tick
-            if msg.tick - self.first_tick <= self.ticks:
-                self.truth[(msg.robot, msg.tick)] = msg
-            item = self.inbox.get(0)
-        if self.first_tick is not None:
-            last = self.first_tick + self.ticks
-            if all((r, last) in self.truth for r in self.robots):
-                self.done.set()
+    def _on_truth(self, robot: str):
+        def on(sample) -> None:
+            data = sample.payload.to_bytes()
+            self.raw.append(data)
+            tick = _tick_of(data)
+            if tick is None:
+                return
+            with self._lock:
+                self.received += 1
+                if self.first_tick is None:
+                    self.first_tick = tick
+                if tick >= self.first_tick + self.ticks:
+                    self._finished.add(robot)
+                    if len(self._finished) == len(self.robots):
+                        self.done.set()
+
+        return on
 
     def finish(self) -> None:
-        """Decode the recorded odometry and status of ticks first..first+ticks."""
+        """Decode what was recorded for ticks first..first+ticks."""
         base = self.first_tick or 0
+        tables = {Truth: self.truth, Odom: self.odom, ArbiterStatus: self.status}
         for data in list(self.raw):
             try:
                 msg = decode(data)
             except DecodeError as exc:
                 log.warning("recorder: rejected a message: %s", exc)
                 continue
-            table = self.odom if isinstance(msg, Odom) else self.status
-            if isinstance(msg, (Odom, ArbiterStatus)) and msg.tick - base <= self.ticks:
+            table = tables.get(type(msg))
+            if table is not None and msg.tick - base <= self.ticks:
                 table[(msg.robot, msg.tick)] = msg
 
     def close(self):
         for s in self.subs:
             s.undeclare()
+
+
+def _tick_of(data: bytes) -> int | None:
+    """The tick of an encoded Truth, or None (logged) when it does not decode."""
+    try:
+        return decode(data, Truth).tick
+    except DecodeError as exc:
+        log.warning("recorder: rejected a truth message: %s", exc)
+        return None
 
 
 def experiment(
@@ -103,10 +124,9 @@ def experiment(
         t0 = time.monotonic()
         idle_since = time.monotonic()
         seen = 0
-        while not rec.done.is_set() and not sup.stop.is_set():
-            rec.pump(0.2)
-            if len(rec.truth) != seen:
-                seen, idle_since = len(rec.truth), time.monotonic()
+        while not rec.done.wait(0.2) and not sup.stop.is_set():
+            if rec.received != seen:
+                seen, idle_since = rec.received, time.monotonic()
             elif time.monotonic() - idle_since > 60:
                 result["error"] = f"no ground truth for 60 s after {seen} samples"
                 return

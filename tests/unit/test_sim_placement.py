@@ -53,4 +53,4 @@ def test_robots_stay_in_r0s_region():
 def test_simulator_places_n_robots_with_names():
     s = Simulator(load_map("octagon"), SimConfig(robots=5))
     assert s.names == ["r0", "r1", "r2", "r3", "r4"]
-    assert all(t > 0.0 for t in s._clearance)
+    assert all(t > 0.0 for t in s.clearance())
