@@ -37,6 +37,9 @@ class SimService:
         self.paused = self.lockstep
         self.pause_at = options.pause_at
         self.need_publish = True
+        self.finished = False  # lock-step: the last tick is out
+        self.waited_since = 0.0  # s monotonic: when the current lock-step tick was published
+        self.lock = threading.Lock()  # lock-step: the main thread and command callbacks
         self.pending: dict[str, Command] = {}
         self.mismatched = 0  # commands whose robot field differs from their key
         self.ignored = 0  # commands for robots that do not exist
@@ -45,7 +48,8 @@ class SimService:
             for r in sim.names
         }
         self.clock_pub = busmod.publisher(session, keys.clock())
-        self.inbox = busmod.Inbox(Command, name="sim.cmd")
+        on_command = self.on_command if self.lockstep else None
+        self.inbox = busmod.Inbox(Command, name="sim.cmd", on_message=on_command)
         self.cmd_sub = session.declare_subscriber(f"{keys.ns}/*/cmd", self.inbox)
         self.control = session.declare_queryable(keys.sim_control())
         self.info = [
@@ -106,6 +110,22 @@ class SimService:
         if self.lockstep and cmd.tick != self.sim.tick:
             return  # late (or early) answer: lock-step only takes this tick's command
         self.pending[robot] = cmd
+
+    def on_command(self, key: str, cmd: Command) -> None:
+        """Lock-step, on Zenoh's thread: file the command and step once the tick is answered,
+        so the next sonar leaves without waking the main thread."""
+        with self.lock:
+            self.take((key, cmd))
+            if not (self.paused or self.need_publish or self.finished) and self.answered():
+                self.advance()
+
+    def advance(self) -> None:
+        """Lock-step (lock held): step on this tick's commands, publish the next tick."""
+        self.sim.step(self.pending)
+        self.pending.clear()
+        self.publish()
+        self.waited_since = time.monotonic()
+        self.finished = _done(self)
 
     def answered(self) -> bool:
         """Lock-step: has every robot with a live controller sent this tick's command?"""
@@ -229,36 +249,30 @@ def _run_realtime(svc: SimService, stop: threading.Event) -> None:
 
 
 def _run_lockstep(svc: SimService, stop: threading.Event) -> None:
-    """Paused until resume; then per tick wait for every live controller's answer or timeout."""
+    """Paused until resume; then each tick steps once every live controller has answered
+    (``SimService.on_command``) or, here, when ``lockstep_timeout`` s pass without that."""
     timeout = svc.options.lockstep_timeout
-    waited_since = 0.0
     while not stop.is_set():
-        svc.serve_control()
-        if svc.paused:
-            stop.wait(POLL)
-            continue
-        if svc.need_publish:
-            if _done(svc):
-                svc.publish()
+        with svc.lock:
+            svc.serve_control()
+            if svc.finished:
                 return
-            svc.pending.clear()
-            svc.publish()
-            svc.need_publish = False
-            waited_since = time.monotonic()
-        for item in svc.inbox.drain():
-            svc.take(item)
-        if svc.paused:  # --pause-at just paused it: hold this tick
-            continue
-        if svc.answered() or time.monotonic() - waited_since > timeout:
-            if not svc.answered():
-                log.debug("tick %d: lock-step timeout", svc.sim.tick)
-            svc.sim.step(svc.pending)
-            svc.pending.clear()
-            svc.need_publish = True
-            continue
-        item = svc.inbox.get(timeout=POLL)
-        if item is not None:
-            svc.take(item)
+            if not svc.paused:
+                if svc.need_publish:
+                    if _done(svc):
+                        svc.publish()
+                        return
+                    svc.pending.clear()
+                    svc.publish()
+                    svc.need_publish = False
+                    svc.waited_since = time.monotonic()
+                late = time.monotonic() - svc.waited_since > timeout
+                if not svc.paused and (svc.answered() or late):
+                    if not svc.answered():
+                        log.debug("tick %d: lock-step timeout", svc.sim.tick)
+                    svc.advance()
+                    continue  # no controller: run on at full speed
+        stop.wait(POLL)
 
 
 def cli(argv: list[str]) -> int:
