@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import queue
 import threading
 from dataclasses import dataclass, field
@@ -23,6 +24,15 @@ from brooks.keys import DEFAULT_NAMESPACE, Keys, check_namespace
 log = logging.getLogger("brooks.bus")
 
 DEFAULT_PORT = 7447
+RUNTIME = (
+    "(rx: (handover: app), acc: (handover: app), net: (handover: app), "
+    "app: (worker_threads: 1), tx: (worker_threads: 1))"
+)
+"""Zenoh's thread layout in every Brooks process (the ``ZENOH_RUNTIME`` variable, RON): the
+receive, accept and network tasks run on the one application worker thread, transmission on
+its own. Fewer threads means fewer wake-ups per message, which is what a tick costs on a small
+machine (docs/benchmarks.md). A ``ZENOH_RUNTIME`` already in the environment wins."""
+
 LEASE_MS = 2000
 """Transport lease: a hung (not dead) process loses its liveliness tokens within ~this."""
 
@@ -150,6 +160,7 @@ def peer_bus(port: int, namespace: str = DEFAULT_NAMESPACE) -> BusConfig:
 
 def open_session(bus: BusConfig) -> zenoh.Session:
     """Open a session; use it as ``with open_session(bus) as session:``."""
+    os.environ.setdefault("ZENOH_RUNTIME", RUNTIME)  # read once, when the first session opens
     return zenoh.open(zenoh_config(bus))
 
 
