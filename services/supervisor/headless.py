@@ -35,9 +35,9 @@ log = logging.getLogger("brooks.run")
 class Recorder:
     """Collects Truth, Odom and ArbiterStatus for ticks 0..ticks of every robot.
 
-    Samples are kept as raw bytes on Zenoh's thread and decoded after the run (``finish``), so
-    recording costs the control loop almost no CPU. Only each Truth's tick is read as it comes,
-    to see when the last tick of every robot is in (``done``).
+    Truth is decoded as it comes (its tick says when the run is complete, ``done``); odometry
+    and status are kept as raw bytes on Zenoh's thread and decoded after the run (``finish``),
+    so recording takes little CPU from the control loop and never wakes the main thread.
     """
 
     def __init__(self, session, keys, robots: list[str], ticks: int):
@@ -49,61 +49,49 @@ class Recorder:
         self.done = threading.Event()
         self.first_tick: int | None = None
         self.received = 0  # Truth samples so far (progress, for the idle check)
-        self.raw: list[bytes] = []
-        self._finished: set[str] = set()  # robots whose last tick is in
+        self.raw: list[tuple[type, bytes]] = []  # (expected type, payload), decoded in finish
         self._lock = threading.Lock()
         self.subs = []
         for r in robots:
-            self.subs.append(session.declare_subscriber(keys.truth(r), self._on_truth(r)))
-            for key in (keys.odom(r), keys.arbiter_status(r)):
-                self.subs.append(
-                    session.declare_subscriber(key, lambda s: self.raw.append(s.payload.to_bytes()))
-                )
+            self.subs.append(session.declare_subscriber(keys.truth(r), self._on_truth))
+            for key, cls in ((keys.odom(r), Odom), (keys.arbiter_status(r), ArbiterStatus)):
+                self.subs.append(session.declare_subscriber(key, self._keeper(cls)))
 
-    def _on_truth(self, robot: str):
-        def on(sample) -> None:
-            data = sample.payload.to_bytes()
-            self.raw.append(data)
-            tick = _tick_of(data)
-            if tick is None:
-                return
-            with self._lock:
-                self.received += 1
-                if self.first_tick is None:
-                    self.first_tick = tick
-                if tick >= self.first_tick + self.ticks:
-                    self._finished.add(robot)
-                    if len(self._finished) == len(self.robots):
-                        self.done.set()
+    def _keeper(self, cls: type):
+        return lambda sample: self.raw.append((cls, sample.payload.to_bytes()))
 
-        return on
+    def _on_truth(self, sample) -> None:
+        try:
+            msg = decode(sample.payload.to_bytes(), Truth)
+        except DecodeError as exc:
+            log.warning("recorder: rejected a truth message: %s", exc)
+            return
+        with self._lock:
+            self.received += 1
+            if self.first_tick is None:
+                self.first_tick = msg.tick
+            last = self.first_tick + self.ticks
+            if msg.tick <= last:
+                self.truth[(msg.robot, msg.tick)] = msg
+            if all((r, last) in self.truth for r in self.robots):
+                self.done.set()
 
     def finish(self) -> None:
-        """Decode what was recorded for ticks first..first+ticks."""
+        """Decode the recorded odometry and status of ticks first..first+ticks."""
         base = self.first_tick or 0
-        tables = {Truth: self.truth, Odom: self.odom, ArbiterStatus: self.status}
-        for data in list(self.raw):
+        tables = {Odom: self.odom, ArbiterStatus: self.status}
+        for cls, data in list(self.raw):
             try:
-                msg = decode(data)
+                msg = decode(data, cls)
             except DecodeError as exc:
                 log.warning("recorder: rejected a message: %s", exc)
                 continue
-            table = tables.get(type(msg))
-            if table is not None and msg.tick - base <= self.ticks:
-                table[(msg.robot, msg.tick)] = msg
+            if msg.tick - base <= self.ticks:
+                tables[cls][(msg.robot, msg.tick)] = msg
 
     def close(self):
         for s in self.subs:
             s.undeclare()
-
-
-def _tick_of(data: bytes) -> int | None:
-    """The tick of an encoded Truth, or None (logged) when it does not decode."""
-    try:
-        return decode(data, Truth).tick
-    except DecodeError as exc:
-        log.warning("recorder: rejected a truth message: %s", exc)
-        return None
 
 
 def experiment(
