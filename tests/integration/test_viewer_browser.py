@@ -1,8 +1,9 @@
 """The dashboard in a real headless Chromium over a real stack (``brooks up`` on the test router).
 
 Opens the page, waits for the live winner in the behaviour panel, presses "kill wander" (the
-supervisor kills the process, the arbiter reports it dead, the panel shows it), and checks a
-screenshot's pixels for the wall, robot and map-point colours.
+supervisor kills the process, the arbiter reports it dead, the panel shows it), pauses and
+resumes, swaps follow for cruise through the dropdowns, resets the simulation, downloads both map
+files, and checks a screenshot's pixels for the wall, robot and map-point colours.
 """
 
 from __future__ import annotations
@@ -53,6 +54,18 @@ def start_stack(router, services, tmp_path) -> tuple[Child, str]:
     return child, wait_for(url, timeout=30, what="the viewer's URL in its log")
 
 
+def brooks_ps(router) -> dict[str, list[str]]:
+    """``brooks ps`` on the test router: service name -> the columns of its row."""
+    ps = subprocess.run(
+        [sys.executable, "-m", "brooks", "ps", *router.bus.to_args()],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert ps.returncode == 0, ps.stdout + ps.stderr
+    return {r.split()[0]: r.split() for r in ps.stdout.splitlines()[1:]}
+
+
 @pytest.mark.timeout(300)
 def test_dashboard_shows_stack_kills_behaviour_and_draws(router, services, tmp_path):
     child, url = start_stack(router, services, tmp_path)
@@ -90,19 +103,35 @@ def test_dashboard_shows_stack_kills_behaviour_and_draws(router, services, tmp_p
             )
             assert "kill wander: ok" in page.inner_text("body")
             # ... and `brooks ps` agrees
-            ps = subprocess.run(
-                [sys.executable, "-m", "brooks", "ps", *router.bus.to_args()],
-                capture_output=True,
-                text=True,
-                timeout=60,
-            )
-            rows = {r.split()[0]: r.split() for r in ps.stdout.splitlines()[1:]}
-            assert rows["wander"][4] == "stopped", ps.stdout + ps.stderr
+            rows = brooks_ps(router)
+            assert rows["wander"][4] == "stopped", rows
             # pause and resume the simulation from the panel
             page.get_by_role("button", name="pause sim").click()
             page.wait_for_selector("text=/· paused ·/", timeout=10_000)
             page.get_by_role("button", name="resume sim").click()
             page.wait_for_selector("text=/· running ·/", timeout=10_000)
+            # swap follow for cruise with the two dropdowns
+            page.get_by_label("swap", exact=True).first.click()
+            page.get_by_role("option", name="follow", exact=True).click()
+            page.get_by_label("for", exact=True).first.click()
+            page.get_by_role("option", name="cruise", exact=True).click()
+            page.get_by_role("button", name="swap", exact=True).click()
+            page.wait_for_selector("text=/swap follow: ok/", timeout=30_000)
+            page.wait_for_function(
+                """() => [...document.querySelectorAll('tr')].some(
+                       tr => tr.innerText.includes('cruise') && tr.innerText.includes('alive'))""",
+                timeout=20_000,
+            )
+            rows = brooks_ps(router)
+            assert rows["cruise"][4] == "running" and "follow" not in rows, rows
+            # reset the simulation: the clock goes back to tick 0 and runs on from there
+            # the clock line reads "t 12.3 s · tick 123"
+            ticks_now = "() => Number(/ s · tick (\\d+)/.exec(document.body.innerText)?.[1] ?? -1)"
+            page.wait_for_function(f"() => ({ticks_now})() >= 100", timeout=30_000)
+            before = page.evaluate(ticks_now)
+            page.get_by_role("button", name="reset sim").click()
+            page.wait_for_selector("text=/sim reset: ok tick=0 /", timeout=10_000)
+            page.wait_for_function(f"() => ({ticks_now})() < {before} - 50", timeout=10_000)
             # both map downloads
             with page.expect_download(timeout=30_000) as dl:
                 page.get_by_role("button", name="save map .map").click()
