@@ -83,7 +83,7 @@ class Arbiter:
         got = {n: d for n, d in self.desires.get(tick, {}).items() if n in live}
         res = resolve(got.values())
         cmd = res.command(self.robot, tick, t, source="arbiter")
-        verdict = Verdict(self.robot, tick, t, cmd, res, got, frozenset(live), dict(self.seen))
+        verdict = Verdict(cmd, res, got, frozenset(live), dict(self.seen))
         self.resolved = tick
         for d in (self.open, self.desires):
             for k in [k for k in d if k <= tick]:
@@ -99,10 +99,7 @@ class Verdict:
     for it, so it stays off the control loop's critical path.
     """
 
-    robot: str
-    tick: int
-    t: float
-    cmd: Command
+    cmd: Command  # carries the robot, tick and sim time
     res: Resolution
     got: dict[str, Desire]  # the desires that counted
     live: frozenset[str]
@@ -124,10 +121,11 @@ class Verdict:
                     suppressed=name in self.res.suppressed,
                 )
             )
+        cmd = self.cmd
         return ArbiterStatus(
-            robot=self.robot,
-            tick=self.tick,
-            t=self.t,
+            robot=cmd.robot,
+            tick=cmd.tick,
+            t=cmd.t,
             winner=self.res.winner,
             behaviours=rows,
             cmd=self.cmd,
