@@ -9,6 +9,7 @@ from brooks.mapfile import MapData
 from brooks.robots import SONAR_RING
 from services.sim.simulator import SimConfig, Simulator
 from services.sim.sonar import SonarModel, SonarParams, cast_circles, cast_segments, cone_pairs
+from services.sim.world import Segments
 
 BOX = MapData("box", lines=[(1, -5, 1, 5), (-5, -5, -5, 5), (-5, 5, 1, 5), (-5, -5, 1, -5)])
 FRONT = (3, 4)  # transducers at x = 0.166 m, +-10 degrees
@@ -112,3 +113,35 @@ def test_model_lays_out_rays_across_the_cone():
     assert o.shape == (16 * 5, 2)
     angles = np.degrees(np.arctan2(d[15:20, 1], d[15:20, 0]))  # transducer 3: 10 deg +- 15
     assert angles == pytest.approx([-5.0, 2.5, 10.0, 17.5, 25.0])
+
+
+def plain_cast(o, d, seg):
+    """The ray-segment formulas written plainly (no precomputed constants, no in-place maths)."""
+    px, py = seg[:, 0], seg[:, 1]
+    ex, ey = seg[:, 2] - px, seg[:, 3] - py
+    ox, oy, dx, dy = o[:, 0:1], o[:, 1:2], d[:, 0:1], d[:, 1:2]
+    denom = dx * ey - dy * ex
+    wx, wy = px - ox, py - oy
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (wx * ey - wy * ex) / denom
+        u = (wx * dy - wy * dx) / denom
+    t = np.where((np.abs(denom) > 1e-12) & (t > 0.0) & (u >= 0.0) & (u <= 1.0), t, np.inf)
+    k = np.argmin(t, axis=1)
+    rows = np.arange(len(k))
+    return t[rows, k], np.abs(denom[rows, k]) / np.hypot(ex, ey)[k]
+
+
+def test_cast_segments_is_the_plain_formula_bit_for_bit():
+    """The fast cast (segment constants from World, in-place maths) changes no result."""
+    rng = np.random.default_rng(5)
+    seg = rng.uniform(-5.0, 5.0, (40, 4))
+    seg[:5, 2] = seg[:5, 0]  # some vertical walls
+    seg[5:10, 3] = seg[5:10, 1]  # some horizontal ones
+    o = rng.uniform(-5.0, 5.0, (300, 2))
+    a = rng.uniform(-math.pi, math.pi, 300)
+    d = np.stack([np.cos(a), np.sin(a)], axis=1)
+    d[:4] = [[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]]  # parallel to some walls
+    want_t, want_c = plain_cast(o, d, seg)
+    got_t, got_c = cast_segments(o, d, Segments(seg))
+    assert np.isfinite(want_t).sum() > 100  # most rays hit something
+    assert np.array_equal(got_t, want_t) and np.array_equal(got_c, want_c)
