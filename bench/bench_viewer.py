@@ -2,7 +2,7 @@
 
 1. ``traffic``: bytes per second the viewer sends to one browser (websocket frames the page
    receives, counted with Playwright's ``framereceived``) while ``brooks up`` runs.
-2. ``bigmap``: a fake stack (viewer/fake.py) grows the map fast; every step the page's frame
+2. ``bigmap``: a fake stack (bench/fake_stack.py) grows the map fast; every step the page's frame
    rate (requestAnimationFrame callbacks per second) and the panel's tick text are sampled, and
    the largest map at which the page still updates at least once a second is reported.
 
@@ -20,11 +20,11 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from fake_stack import FakeStack  # noqa: E402
 from playwright.sync_api import sync_playwright  # noqa: E402
 
 from brooks import bus  # noqa: E402
 from brooks.procs import Child, free_port  # noqa: E402
-from viewer.fake import FakeStack  # noqa: E402
 from viewer.headless import HIDE_NOTICES, launch  # noqa: E402
 
 URL = re.compile(r"brooks viewer: (http://\S+)")
