@@ -294,6 +294,19 @@ def fetch_until(
     return None
 
 
+def join_robot(session: zenoh.Session, keys: Keys, robot: str, handler, stop: threading.Event):
+    """Subscribe ``handler`` to ``robot``'s odom and sonar, then fetch its ``RobotInfo``
+    (retrying until the simulator answers). Returns (subscribers, info); info is None if
+    ``stop`` was set first. The way every service that reads a robot's sensors starts."""
+    from brooks.messages import RobotInfo  # local: messages import codec only
+
+    subs = [
+        session.declare_subscriber(keys.odom(robot), handler),
+        session.declare_subscriber(keys.sonar(robot), handler),
+    ]
+    return subs, fetch_until(session, keys.robot_info(robot), RobotInfo, stop)
+
+
 def serve(
     session: zenoh.Session, key: str, handler, expected: type | None = None, name: str = "queryable"
 ):

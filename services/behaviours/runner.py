@@ -131,11 +131,7 @@ def main(bus: zbus.BusConfig, options: RunnerOptions, stop: threading.Event | No
     stepper = Stepper(behaviour, robot)
     inbox = zbus.Inbox((Odom, Sonar), name=f"{name}.{robot}", on_message=stepper)
     with zbus.open_session(bus) as session:
-        subs = [
-            session.declare_subscriber(keys.odom(robot), inbox),
-            session.declare_subscriber(keys.sonar(robot), inbox),
-        ]
-        info = zbus.fetch_until(session, keys.robot_info(robot), RobotInfo, stop)
+        subs, info = zbus.join_robot(session, keys, robot, inbox, stop)
         if info is None:
             return 0
         behaviour.setup(info)

@@ -18,7 +18,7 @@ import threading
 from brooks import bus as zbus
 from brooks.keys import check_chunk
 from brooks.logs import setup_logging
-from brooks.messages import MapLines, MapPoints, Odom, Pose, RobotInfo, Sonar
+from brooks.messages import MapLines, MapPoints, Odom, Pose, Sonar
 from services.mapper.core import Mapper, MapperOptions
 
 log = logging.getLogger("brooks.mapper")
@@ -30,11 +30,7 @@ def main(bus: zbus.BusConfig, options: MapperOptions, stop: threading.Event | No
     robot, keys = options.robot, bus.keys
     inbox = zbus.Inbox((Odom, Sonar), name=f"mapper.{robot}")
     with zbus.open_session(bus) as session:
-        subs = [
-            session.declare_subscriber(keys.odom(robot), inbox),
-            session.declare_subscriber(keys.sonar(robot), inbox),
-        ]
-        info = zbus.fetch_until(session, keys.robot_info(robot), RobotInfo, stop)
+        subs, info = zbus.join_robot(session, keys, robot, inbox, stop)
         if info is None:
             return 0
         mapper = Mapper(info, options)
