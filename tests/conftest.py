@@ -13,6 +13,7 @@ import uuid
 import pytest
 
 from brooks import bus
+from brooks.messages import Odom
 from brooks.procs import Child, free_port
 
 
@@ -93,3 +94,20 @@ def wait_for(predicate, timeout: float = 20.0, interval: float = 0.02, what: str
             return value
         time.sleep(interval)
     raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+def odom_at(tick: int, robot: str = "r0") -> Odom:
+    """An Odom of a robot at rest at the origin, for ``tick`` (t = tick * 0.1 s)."""
+    return Odom(
+        robot=robot,
+        tick=tick,
+        t=tick * 0.1,
+        x=0.0,
+        y=0.0,
+        theta=0.0,
+        v=0.0,
+        w=0.0,
+        left_ticks=0,
+        right_ticks=0,
+        stall=False,
+    )

@@ -13,9 +13,9 @@ from pathlib import Path
 import pytest
 
 from brooks import bus
-from brooks.messages import Desire, Odom, RobotInfo, Sonar
+from brooks.messages import Desire, RobotInfo, Sonar
 from brooks.robots import PEOPLEBOT
-from tests.conftest import wait_for
+from tests.conftest import odom_at, wait_for
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -76,22 +76,7 @@ def test_brooks_behaviour_spiral_runs(installed, services, router, client):
         bus.publisher(client, keys.odom("r0")),
         bus.publisher(client, keys.sonar("r0")),
     )
-    bus.put(
-        odom_pub,
-        Odom(
-            robot="r0",
-            tick=3,
-            t=0.3,
-            x=0.0,
-            y=0.0,
-            theta=0.0,
-            v=0.0,
-            w=0.0,
-            left_ticks=0,
-            right_ticks=0,
-            stall=False,
-        ),
-    )
+    bus.put(odom_pub, odom_at(3))
     bus.put(sonar_pub, Sonar(robot="r0", tick=3, t=0.3, ranges=[5.0] * 16, max_range=5.0))
     _key, desire = wait_for(lambda: inbox.get(timeout=0.1), timeout=20, what="a desire")
     assert (desire.tick, desire.name, desire.priority, desire.state) == (3, "spiral", 55, "SPIRAL")

@@ -4,24 +4,9 @@ from __future__ import annotations
 
 import pytest
 
-from brooks.messages import Odom, Sonar
+from brooks.messages import Sonar
 from services.behaviours.runner import Pairer, RunnerOptions, build, parse_value
-
-
-def odom(tick):
-    return Odom(
-        robot="r0",
-        tick=tick,
-        t=tick * 0.1,
-        x=0.0,
-        y=0.0,
-        theta=0.0,
-        v=0.0,
-        w=0.0,
-        left_ticks=0,
-        right_ticks=0,
-        stall=False,
-    )
+from tests.conftest import odom_at as odom
 
 
 def sonar(tick):
