@@ -18,8 +18,9 @@ from typing import Any
 
 import zenoh
 
-from brooks.codec import DecodeError, decode, encode
+from brooks.codec import DecodeError, decode, encode, max_bytes
 from brooks.keys import DEFAULT_NAMESPACE, Keys, check_namespace
+from brooks.logs import clip
 
 log = logging.getLogger("brooks.bus")
 
@@ -47,6 +48,7 @@ class BusConfig:
     namespace: str = DEFAULT_NAMESPACE
     multicast: bool = False
     overrides: dict[str, str] = field(default_factory=dict)  # raw KEY -> JSON5 value
+    connect_timeout: float | None = None  # s to reach a router; None: keep trying for ever
 
     @property
     def keys(self) -> Keys:
@@ -121,7 +123,13 @@ def zenoh_config(bus: BusConfig) -> zenoh.Config:
     conf.insert_json5("mode", json.dumps(bus.mode))
     if bus.connect:
         conf.insert_json5("connect/endpoints", json.dumps(bus.connect))
-        conf.insert_json5("connect/timeout_ms", "-1" if bus.mode != "router" else "0")
+        if bus.mode == "router":
+            timeout_ms = 0
+        elif bus.connect_timeout is None:
+            timeout_ms = -1
+        else:
+            timeout_ms = max(1, int(bus.connect_timeout * 1000))
+        conf.insert_json5("connect/timeout_ms", str(timeout_ms))
     if bus.listen:
         conf.insert_json5("listen/endpoints", json.dumps(bus.listen))
     conf.insert_json5("scouting/multicast/enabled", json.dumps(bus.multicast))
@@ -192,8 +200,11 @@ class Inbox:
         expected: type | tuple[type, ...] | None = None,
         name: str = "inbox",
         on_message=None,
+        limit: int | None = None,
     ):
         self.expected = expected if isinstance(expected, tuple) or expected is None else (expected,)
+        self.limit = limit or max(max_bytes(c) for c in self.expected or (object,))
+        """bytes: a larger payload is rejected unread (the expected classes' ``MAX_BYTES``)."""
         self.name = name
         self.on_message = on_message
         self.queue: queue.SimpleQueue = queue.SimpleQueue()
@@ -204,15 +215,14 @@ class Inbox:
     def __call__(self, sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)
         try:
+            size = len(sample.payload)
+            if size > self.limit:
+                raise DecodeError(f"payload of {size} bytes, limit {self.limit}")
             msg = decode(sample.payload.to_bytes())
             if self.expected is not None and not isinstance(msg, self.expected):
                 raise DecodeError(f"unexpected message type {type(msg).__name__}")
         except DecodeError as exc:
-            with self._lock:
-                self.rejected += 1
-                n = self.rejected
-            if n <= 10 or n % 100 == 0:
-                log.warning("%s: rejected message #%d on %s: %s", self.name, n, key, exc)
+            self.reject(key, exc)
             return
         with self._lock:
             self.accepted += 1
@@ -223,6 +233,14 @@ class Inbox:
             self.on_message(key, msg)
         except Exception:  # a handler bug must not kill Zenoh's thread
             log.exception("%s: handler failed on %s", self.name, key)
+
+    def reject(self, key: str, reason: object) -> None:
+        """Count and log (the first ten, then every hundredth) one dropped message."""
+        with self._lock:
+            self.rejected += 1
+            n = self.rejected
+        if n <= 10 or n % 100 == 0:
+            log.warning("%s: rejected message #%d on %s: %s", self.name, n, clip(key), clip(reason))
 
     def get(self, timeout: float | None = None):
         """Next ``(key, message)`` or None after ``timeout`` seconds."""
@@ -320,21 +338,50 @@ def serve(
 
     def on_query(query: zenoh.Query) -> None:
         try:
-            payload = query.payload.to_bytes() if query.payload is not None else b""
-            req = decode(payload, expected) if expected is not None else payload
+            req = read_request(query, expected)
         except DecodeError as exc:
             stats["rejected"] += 1
-            log.warning("%s: rejected request: %s", name, exc)
-            query.reply(query.key_expr, encode(Reply(ok=False, message=f"bad request: {exc}")))
+            log.warning("%s: rejected request: %s", name, clip(exc))
+            answer(query, Reply(ok=False, message=f"bad request: {clip(exc)}"))
             return
         try:
             result = handler(req)
         except Exception as exc:  # a handler bug must not kill the service
             log.exception("%s: handler failed", name)
-            result = Reply(ok=False, message=f"error: {exc}")
-        query.reply(query.key_expr, encode(result))
+            result = Reply(ok=False, message=f"error: {clip(exc)}")
+        answer(query, result)
 
     return Served(session.declare_queryable(key, on_query), stats)
+
+
+MAX_REQUEST = 4096
+"""bytes: the largest request payload any queryable reads (every request is a few fields)."""
+
+
+def read_request(query: zenoh.Query, expected: type | None):
+    """A query's payload, decoded as ``expected`` (raw bytes when None); DecodeError if it is
+    oversized or malformed. No payload reads as empty."""
+    payload = query.payload
+    if payload is not None and len(payload) > MAX_REQUEST:
+        raise DecodeError(f"request of {len(payload)} bytes, limit {MAX_REQUEST}")
+    data = payload.to_bytes() if payload is not None else b""
+    return decode(data, expected) if expected is not None else data
+
+
+def answer(query: zenoh.Query, reply: Any) -> None:
+    """Reply to ``query``; never raises. A reply that breaks a codec limit becomes a short
+    error reply; a requester that went away is only logged."""
+    from brooks.messages import Reply  # local: messages import codec only
+
+    try:
+        try:
+            data = encode(reply)
+        except Exception as exc:
+            log.exception("reply on %s could not be encoded", clip(query.key_expr))
+            data = encode(Reply(ok=False, message=f"error: reply not encodable: {clip(exc)}"))
+        query.reply(query.key_expr, data)
+    except Exception as exc:  # zenoh errors
+        log.warning("could not answer %s: %s", clip(query.key_expr), clip(exc))
 
 
 class Served:

@@ -21,10 +21,26 @@ from typing import Any, TypeVar
 
 import msgpack
 
+from brooks.logs import clip
+
 MAX_LIST = 2_000_000
 """Longest list any field may hold (a flat list of 1M map points)."""
 
 MAX_STR = 4096
+"""Longest string any field may hold."""
+
+MAX_NAME = 64
+"""Longest robot id, behaviour name or state name (fields named ``robot`` everywhere)."""
+
+MAX_INT = 2**53
+"""Largest magnitude of an integer field (exact as a float, so JSON and numpy agree)."""
+
+MAX_BYTES = 64 << 10
+"""Default largest encoded message, bytes; a class may set its own ``MAX_BYTES``. Checked before
+decoding, so an oversized payload costs a length comparison, not a parse."""
+
+NON_NEGATIVE = frozenset({"tick", "epoch"})
+"""Integer fields that may not be negative, in every message."""
 
 T = TypeVar("T")
 Checker = Callable[[Any, str], Any]
@@ -71,7 +87,7 @@ def _spec(cls: type) -> tuple[tuple[str, Checker, Callable | None], ...]:
     if spec is None:
         hints = typing.get_type_hints(cls)
         spec = tuple(
-            (f.name, _checker(hints[f.name]), _plainer(hints[f.name]))
+            (f.name, _field_checker(f.name, hints[f.name]), _plainer(hints[f.name]))
             for f in dataclasses.fields(cls)
         )
         _SPECS[cls] = spec
@@ -99,6 +115,22 @@ def _check_float(v: Any, path: str) -> float:
 def _check_int(v: Any, path: str) -> int:
     if type(v) is not int:
         raise DecodeError(f"{path}: expected an integer, got {type(v).__name__}")
+    if not -MAX_INT <= v <= MAX_INT:
+        raise DecodeError(f"{path}: integer beyond +-2**53")
+    return v
+
+
+def _check_count(v: Any, path: str) -> int:
+    v = _check_int(v, path)
+    if v < 0:
+        raise DecodeError(f"{path}: must not be negative ({v})")
+    return v
+
+
+def _check_name(v: Any, path: str) -> str:
+    v = _check_str(v, path)
+    if len(v) > MAX_NAME:
+        raise DecodeError(f"{path}: longer than {MAX_NAME} characters")
     return v
 
 
@@ -131,6 +163,20 @@ def _check_float_list(v: Any, path: str) -> list[float]:
     if all(type(x) is float for x in v) and math.isfinite(sum(v)):
         return v  # the common case: already floats, all finite, no copy
     return [_check_float(x, f"{path}[{i}]") for i, x in enumerate(v)]
+
+
+def _field_checker(name: str, hint: Any) -> Checker:
+    """The checker of one field: by its type, tightened for the names every message shares."""
+    if hint is int and name in NON_NEGATIVE:
+        return _check_count
+    if hint is str and name == "robot":
+        return _check_name
+    return _checker(hint)
+
+
+def max_bytes(cls: type) -> int:
+    """The largest encoded size accepted for messages of ``cls``, bytes."""
+    return getattr(cls, "MAX_BYTES", MAX_BYTES)
 
 
 def _checker(hint: Any) -> Checker:
@@ -193,7 +239,8 @@ def _to_plain(msg: Any) -> dict:
 def _build(cls: type[T], fields: dict, path: str) -> T:
     unknown = fields.keys() - _names(cls)
     if unknown:
-        raise DecodeError(f"{path}: unknown field(s) {sorted(map(str, unknown))}")
+        names = ", ".join(sorted(clip(repr(k), 40) for k in unknown)[:5])
+        raise DecodeError(f"{path}: {len(unknown)} unknown field(s): {names}")
     try:
         fields.pop("type", None)  # the dict is the decoder's own: safe to change
         return cls(**fields)
@@ -201,6 +248,10 @@ def _build(cls: type[T], fields: dict, path: str) -> T:
         raise DecodeError(f"{path}: {exc}") from None
     except DecodeError as exc:
         raise DecodeError(f"{path}.{exc}" if path != cls.__name__ else str(exc)) from None
+
+
+def _largest() -> int:
+    return max(max_bytes(c) for c in _REGISTRY.values())
 
 
 def encode(msg: Any) -> bytes:
@@ -214,7 +265,12 @@ def encode(msg: Any) -> bytes:
 
 
 def decode(data: bytes | bytearray | memoryview, expected: type[T] | None = None) -> T:
-    """Parse bytes into a message, checking everything; ``expected`` restricts the type."""
+    """Parse bytes into a message, checking everything; ``expected`` restricts the type.
+
+    The size is checked first: against ``expected``'s limit, or the largest of any class."""
+    limit = max_bytes(expected) if expected is not None else _largest()
+    if len(data) > limit:
+        raise DecodeError(f"payload of {len(data)} bytes, limit {limit}")
     try:
         plain = msgpack.unpackb(data, raw=False, strict_map_key=True)
     except Exception as exc:  # msgpack raises several unrelated types
@@ -224,7 +280,7 @@ def decode(data: bytes | bytearray | memoryview, expected: type[T] | None = None
     tag = plain.get("type")
     cls = _REGISTRY.get(tag) if type(tag) is str else None
     if cls is None:
-        raise DecodeError(f"unknown message type {tag!r}")
+        raise DecodeError(f"unknown message type {clip(repr(tag), 80)}")
     if expected is not None and cls is not expected:
-        raise DecodeError(f"expected {expected.__name__}, got {tag}")
+        raise DecodeError(f"expected {expected.__name__}, got {clip(tag, 80)}")
     return _build(cls, plain, tag)

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import math
+from dataclasses import field
 
-from brooks.codec import DecodeError, message
+from brooks.codec import MAX_NAME, DecodeError, message
 
 ABSURD_VEL = 5.0  # m/s; a command beyond this is rejected, below it the robot's limits clamp it
 ABSURD_ROT_VEL = 10.0  # rad/s
@@ -26,6 +27,7 @@ class Command:
     heading: float | None = None  # rad, change of heading relative to the current one
     rot_vel: float | None = None  # rad/s
     source: str = ""
+    epoch: int = 0  # the run mark of the sensor tick it answers; another epoch's is ignored
 
     def validate(self):
         if self.heading is not None and self.rot_vel is not None:
@@ -70,6 +72,11 @@ class Desire:
     max_vel: Channel | None = None
     max_neg_vel: Channel | None = None
     max_rot_vel: Channel | None = None
+    epoch: int = 0  # the run mark of the sensor tick it answers
+
+    def validate(self):
+        if len(self.name) > MAX_NAME or len(self.state) > MAX_NAME:
+            raise DecodeError(f"name or state longer than {MAX_NAME} characters")
 
     @property
     def has_opinion(self) -> bool:
@@ -97,6 +104,7 @@ class BehaviourStatus:
     answered: bool  # its desire for this tick arrived in time
     active: bool  # it had an opinion
     suppressed: bool  # it had an opinion but higher priorities left it no strength
+    required: bool = False  # the robot stops while it is missing (``brooks arbiter --require``)
 
 
 @message
@@ -109,3 +117,8 @@ class ArbiterStatus:
     winner: str  # highest-priority behaviour whose desire shaped the command, "" for none
     behaviours: list[BehaviourStatus]
     cmd: Command
+    epoch: int = 0
+    missing: list[str] = field(default_factory=list)  # required behaviours that did not answer:
+    # while any is listed the command is a stop
+
+    MAX_BYTES = 256 << 10

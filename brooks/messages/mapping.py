@@ -15,6 +15,7 @@ class Pose:
     x: float
     y: float
     theta: float
+    epoch: int = 0  # the simulator's run mark of the odometry it came from
 
 
 @message
@@ -26,6 +27,7 @@ class MapPoints:
     t: float
     seq: int  # batch number, from 0, so a receiver can see a gap
     xy: list[float]
+    epoch: int = 0
 
     def validate(self):
         if len(self.xy) % 2:
@@ -40,6 +42,9 @@ class MapLines:
     tick: int
     t: float
     lines: list[float]
+    epoch: int = 0
+
+    MAX_BYTES = 8 << 20
 
     def validate(self):
         if len(self.lines) % 4:
@@ -55,6 +60,9 @@ class MapSnapshot:
     seq: int
     xy: list[float]
     lines: list[float]
+    epoch: int = 0
+
+    MAX_BYTES = 64 << 20
 
     def validate(self):
         if len(self.xy) % 2 or len(self.lines) % 4:

@@ -17,6 +17,7 @@ class Sonar:
     t: float  # s, sim time
     ranges: list[float]  # m, one per transducer
     max_range: float  # m
+    epoch: int = 0  # the simulator's run mark (docs/protocol.md, "Run epochs")
 
     def validate(self):
         if not 1 <= len(self.ranges) <= 64:
@@ -40,6 +41,7 @@ class Odom:
     left_ticks: int  # cumulative encoder ticks of the left wheel
     right_ticks: int  # cumulative encoder ticks of the right wheel
     stall: bool  # True while the robot pushes against an obstacle
+    epoch: int = 0  # the simulator's run mark
 
 
 @message
@@ -56,3 +58,4 @@ class Truth:
     w: float  # rad/s
     clearance: float  # m, robot body to the nearest obstacle (negative when overlapping)
     collided: bool  # True when the body touched an obstacle during this tick
+    epoch: int = 0  # the simulator's run mark

@@ -42,6 +42,8 @@ class WorldInfo:
     dt: float  # s, control period
     mode: str  # "realtime" or "lockstep"
 
+    MAX_BYTES = 16 << 20
+
     def validate(self):
         if len(self.walls) % 4 or len(self.points) % 2:
             raise DecodeError("walls or points: wrong length")
@@ -56,3 +58,4 @@ class Clock:
     mode: str
     speed: float  # real-time factor asked for (lock-step: 0)
     paused: bool
+    epoch: int = 0  # the run mark: new at every start, reset and simulator restart
