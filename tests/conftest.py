@@ -7,14 +7,34 @@
 
 from __future__ import annotations
 
+import os
 import time
 import uuid
+from pathlib import Path
 
 import pytest
 
 from brooks import bus
 from brooks.messages import Odom
 from brooks.procs import Child, free_port
+
+CORPUS = Path(__file__).resolve().parents[2] / "shared" / "maps"
+"""The external MobileSim map corpus (GPL data, read in place): ``../shared/maps`` beside the
+clone. A user's clone has none; CI has it."""
+
+
+def corpus_map(name: str) -> Path:
+    """The path of a corpus map. Missing: the test skips and names the folder, except under
+    ``CI=true``, where a missing corpus fails the run."""
+    path = CORPUS / name
+    if not path.is_file():
+        why = (
+            f"needs the MobileSim map corpus: {path} is missing (put shared/maps beside the clone)"
+        )
+        if os.environ.get("CI") == "true":
+            pytest.fail(why)
+        pytest.skip(why)
+    return path
 
 
 class Router:

@@ -6,10 +6,9 @@ import math
 from pathlib import Path
 
 import pytest
+from conftest import corpus_map
 
 from brooks.mapfile import BUILTIN, MapError, format_map, load_map, parse_map
-
-SHARED_MAPS = Path(__file__).resolve().parents[3] / "shared" / "maps"
 
 # (file, LINES rows in the file, RobotHome in mm and degrees) as the files hold them.
 REAL = [
@@ -31,7 +30,7 @@ def count_rows(path: Path) -> int:
 
 @pytest.mark.parametrize("name,lines,home", REAL)
 def test_real_maps_load(name, lines, home):
-    path = SHARED_MAPS / name
+    path = corpus_map(name)
     data = load_map(path)
     assert len(data.lines) == lines == count_rows(path)
     x, y, th = data.start_pose()
@@ -98,7 +97,7 @@ def test_bad_maps_name_file_line_and_reason(text, line, reason):
 
 
 def test_truncated_real_map(tmp_path):
-    raw = (SHARED_MAPS / "office.map").read_text()
+    raw = corpus_map("office.map").read_text()
     cut = tmp_path / "office-cut.map"
     cut.write_text(raw[: len(raw) // 2])
     with pytest.raises(MapError) as err:
@@ -107,7 +106,7 @@ def test_truncated_real_map(tmp_path):
 
 
 def test_garbled_real_map(tmp_path):
-    raw = (SHARED_MAPS / "triangle.map").read_bytes()
+    raw = corpus_map("triangle.map").read_bytes()
     bad = tmp_path / "garbled.map"
     bad.write_bytes(raw[:120] + b"\x00\xff garbage \x01" + raw[120:])
     with pytest.raises(MapError):
@@ -120,7 +119,7 @@ def test_missing_file():
 
 
 def test_format_round_trip():
-    data = load_map(SHARED_MAPS / "triangle.map")
+    data = load_map(corpus_map("triangle.map"))
     back = parse_map(format_map(data), "rt.map")
     assert back.lines == data.lines
     assert back.start_pose() == pytest.approx(data.start_pose())
