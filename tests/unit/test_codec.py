@@ -145,3 +145,36 @@ def test_numpy_floats_are_numbers_bools_are_not():
     assert all(type(r) is float for r in sonar.ranges)
     with pytest.raises(DecodeError, match="expected a number"):
         m.Pose("r0", 1, 0.1, True, 0.0, 0.0)
+
+
+def test_bounds_shared_by_every_message():
+    """Ticks and epochs are non-negative, ints stay within 2**53, robot ids within 64 chars."""
+    good = dict(robot="r0", tick=1, t=0.1, ranges=[1.0] * 16, max_range=5.0)
+    for bad in ({"tick": -1}, {"epoch": -3}, {"tick": 2**62}, {"robot": "r" * 65}):
+        with pytest.raises(DecodeError):
+            m.Sonar(**(good | bad))
+        plain = msgpack.unpackb(encode(m.Sonar(**good))) | bad
+        with pytest.raises(DecodeError):
+            decode(msgpack.packb(plain))
+    with pytest.raises(DecodeError, match="longer than 64"):
+        m.Desire("r0", "a" * 100, 3, 0.3, 70, "S")
+
+
+def test_oversized_payloads_are_refused_before_parsing():
+    big = msgpack.packb({"type": "Odom", "robot": "x" * (70 << 10)})
+    with pytest.raises(DecodeError, match="limit"):
+        decode(big, m.Odom)
+    huge = b"\x00" * ((64 << 20) + 1)  # past the largest class limit
+    with pytest.raises(DecodeError, match="limit"):
+        decode(huge)
+
+
+def test_errors_about_outside_text_are_short():
+    """A 10 MB type tag must not become a 10 MB log line or reply."""
+    for plain in ({"type": "T" * 5000}, {"type": "Reply", "ok": True, "k" * 5000: 1}):
+        with pytest.raises(DecodeError) as info:
+            decode(msgpack.packb(plain))
+        assert len(str(info.value)) < 300
+    with pytest.raises(DecodeError) as info:
+        decode(encode(m.Reply(ok=True)), m.SimControl)
+    assert len(str(info.value)) < 300
