@@ -267,7 +267,7 @@ def test_fuzz_every_key_and_queryable(stack):
         (keys.map_snapshot("r0"), None),
     ]
     pubs = {k: bus.publisher(s, k) for k in samples}
-    sent = 0
+    sent = asked = unanswered = 0
     for i in range(MESSAGES):
         key = rng.choice(list(samples))
         sample = samples[key]
@@ -283,8 +283,8 @@ def test_fuzz_every_key_and_queryable(stack):
         if i % 50 == 0:  # the queryables, with hostile requests
             qkey, good = rng.choice(queries)
             payload = mutate(good) if good is not None and rng.random() < 0.7 else random_bytes(rng)
-            for reply in s.get(qkey, payload=payload, timeout=5.0):
-                pass
+            replies = [r for r in s.get(qkey, payload=payload, timeout=5.0) if r.ok is not None]
+            asked, unanswered = asked + 1, unanswered + (not replies)
             sent += 1
         if i % 2000 == 0:
             time.sleep(0.2)
@@ -317,6 +317,7 @@ def test_fuzz_every_key_and_queryable(stack):
     for t in tokens:
         t.undeclare()
     assert sent >= 10_000
+    assert unanswered == 0, f"{unanswered} of {asked} hostile requests got no answer"
     # "logs/avoid./../../../../outside.log" would land four folders above the log folder
     outside = stack.log_path.parent.parent.parent / "outside.log"
     assert not outside.exists(), f"a request name became a path: {outside}"
