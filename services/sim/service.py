@@ -5,6 +5,12 @@ Per tick and robot it publishes ``odom``, ``sonar`` and ``truth``, then one ``cl
 ``<ns>/<robot>/cmd`` through an Inbox, and holds ``<ns>/alive/sim``. Real time paces ticks to
 absolute wall-clock deadlines of ``dt / speed`` s and applies the newest command; lock-step starts
 paused and steps when every robot with a live controller has answered the tick, or on timeout.
+
+A command counts only when it answers the current run: its ``epoch`` is the simulator's, and its
+tick is the current one (lock-step) or one of the last ``brooks.ticks.AHEAD`` (real time). Others
+are counted as ``stale`` and dropped, so nothing sent before a reset (or forged) moves a robot.
+Nothing from the bus may stop the loop: control requests are read size-limited and answered with
+clipped text, and a message that fails to publish is counted and logged, not raised.
 """
 
 from __future__ import annotations
@@ -15,17 +21,26 @@ import threading
 import time
 
 from brooks import bus as busmod
-from brooks.codec import DecodeError, decode, encode
-from brooks.logs import setup_logging
+from brooks.codec import DecodeError
+from brooks.logs import clip, setup_logging
 from brooks.mapfile import MapError, load_map
 from brooks.messages import Clock, Command, Reply, SimControl
+from brooks.ticks import AHEAD
 from services.sim.options import SimOptions, parser
-from services.sim.simulator import Simulator
+from services.sim.simulator import Simulator, TeleportError
 
 log = logging.getLogger("brooks.sim")
 
 POLL = 0.005
 """s: longest wait between looks at the control queue and the stop event."""
+
+LOG_FIRST = 10
+"""Each kind of dropped input is logged for its first ten, then every hundredth."""
+
+
+def _log_some(count: int, text: str, *args) -> None:
+    if count <= LOG_FIRST or count % 100 == 0:
+        log.warning(text, *args)
 
 
 class SimService:
@@ -43,6 +58,9 @@ class SimService:
         self.pending: dict[str, Command] = {}
         self.mismatched = 0  # commands whose robot field differs from their key
         self.ignored = 0  # commands for robots that do not exist
+        self.stale = 0  # commands of another epoch, or for a tick not being answered now
+        self.publish_errors = 0  # messages that could not be built or sent
+        self.bad_requests = 0  # control requests that did not decode or failed
         self.pubs = {
             r: tuple(busmod.publisher(session, k(r)) for k in (keys.odom, keys.sonar, keys.truth))
             for r in sim.names
@@ -70,12 +88,16 @@ class SimService:
 
     # --- publishing --------------------------------------------------------------------------
     def publish(self) -> None:
-        """This tick's odom, sonar, truth for every robot, then the clock."""
+        """This tick's odom, sonar, truth for every robot, then the clock. A robot whose
+        messages fail is counted and logged; the others and the clock still go out."""
         sim = self.sim
         for r, (p_odom, p_sonar, p_truth) in self.pubs.items():
-            busmod.put(p_odom, sim.odom(r))
-            busmod.put(p_sonar, sim.sonar(r))
-            busmod.put(p_truth, sim.truth(r))
+            try:
+                busmod.put(p_odom, sim.odom(r))
+                busmod.put(p_sonar, sim.sonar(r))
+                busmod.put(p_truth, sim.truth(r))
+            except Exception as exc:  # a bad value or a bus error must not stop the loop
+                self._publish_failed(f"{r} tick {sim.tick}", exc)
         if self.pause_at and sim.tick >= self.pause_at:
             self.paused = True  # before the clock, which reports it
             self.pause_at = 0  # once: a later resume runs on
@@ -83,33 +105,68 @@ class SimService:
 
     def publish_clock(self) -> None:
         speed = 0.0 if self.lockstep else self.options.speed
-        busmod.put(
-            self.clock_pub,
-            Clock(
-                tick=self.sim.tick,
-                t=self.sim.t,
-                mode=self.options.mode,
-                speed=speed,
-                paused=self.paused,
-            ),
+        try:
+            busmod.put(
+                self.clock_pub,
+                Clock(
+                    tick=self.sim.tick,
+                    t=self.sim.t,
+                    mode=self.options.mode,
+                    speed=speed,
+                    paused=self.paused,
+                    epoch=self.sim.epoch,
+                ),
+            )
+        except Exception as exc:
+            self._publish_failed(f"clock tick {self.sim.tick}", exc)
+
+    def _publish_failed(self, what: str, exc: Exception) -> None:
+        self.publish_errors += 1
+        _log_some(
+            self.publish_errors,
+            "publish of %s failed (#%d): %s",
+            what,
+            self.publish_errors,
+            clip(exc),
         )
 
     # --- commands ----------------------------------------------------------------------------
     def take(self, item) -> None:
-        """File one ``(key, Command)`` from the inbox: newest per robot (lock-step: this tick's)."""
+        """File one ``(key, Command)`` from the inbox: newest per robot of the current epoch
+        (lock-step: this tick's; real time: one of the last ``AHEAD`` ticks, none ahead)."""
         key, cmd = item
         robot = key.rsplit("/", 2)[-2]
         if robot not in self.sim.robots:
             self.ignored += 1
+            _log_some(self.ignored, "command on %s: no such robot: ignored", clip(key))
             return
         if cmd.robot != robot:
             self.mismatched += 1
-            if self.mismatched <= 10:
-                log.warning("command on %s names robot %r: rejected", key, cmd.robot)
+            _log_some(self.mismatched, "command on %s names robot %r: rejected", key, cmd.robot)
             return
-        if self.lockstep and cmd.tick != self.sim.tick:
-            return  # late (or early) answer: lock-step only takes this tick's command
+        if not self.current(cmd):
+            self.stale += 1
+            _log_some(
+                self.stale,
+                "stale command on %s (#%d): epoch %d tick %d, current epoch %d tick %d",
+                key,
+                self.stale,
+                cmd.epoch,
+                cmd.tick,
+                self.sim.epoch,
+                self.sim.tick,
+            )
+            return
         self.pending[robot] = cmd
+
+    def current(self, cmd: Command) -> bool:
+        """Does ``cmd`` answer the run and tick being simulated now?"""
+        tick = self.sim.tick
+        if cmd.epoch != self.sim.epoch:
+            return False
+        if self.lockstep:
+            return cmd.tick == tick
+        return tick - AHEAD <= cmd.tick <= tick
 
     def on_command(self, key: str, cmd: Command) -> None:
         """Lock-step, on Zenoh's thread: file the command and step once the tick is answered,
@@ -133,22 +190,29 @@ class SimService:
 
     @property
     def rejected(self) -> int:
+        """Commands refused as malformed: undecodable, on another robot's key, unusable."""
         return self.inbox.rejected + self.mismatched + self.sim.rejected
 
     # --- control -----------------------------------------------------------------------------
     def serve_control(self) -> None:
-        """Answer every queued control request (runs on the service thread, not Zenoh's)."""
+        """Answer every queued control request (runs on the service thread, not Zenoh's).
+        Each is read size-limited and answered with clipped text; none can raise out of here."""
         while (query := self.control.try_recv()) is not None:
             try:
-                payload = query.payload.to_bytes() if query.payload is not None else b""
-                reply = self.handle(decode(payload, SimControl))
+                reply = self.handle(busmod.read_request(query, SimControl))
             except DecodeError as exc:
-                reply = Reply(ok=False, message=f"bad request: {exc}")
+                self.bad_requests += 1
+                _log_some(self.bad_requests, "bad control request: %s", clip(exc))
+                reply = Reply(ok=False, message=f"bad request: {clip(exc)}")
             except Exception as exc:  # a bad request must never kill the simulator
+                self.bad_requests += 1
                 log.exception("control request failed")
-                reply = Reply(ok=False, message=f"error: {exc}")
-            query.reply(query.key_expr, encode(reply))
-            query.drop()
+                reply = Reply(ok=False, message=f"error: {clip(exc)}")
+            busmod.answer(query, reply)
+            try:
+                query.drop()
+            except Exception as exc:  # already gone
+                log.debug("query drop: %s", clip(exc))
 
     def handle(self, req: SimControl) -> Reply:
         """pause, resume, reset, teleport or status."""
@@ -159,22 +223,33 @@ class SimService:
             self.paused = False
             self.publish_clock()
         elif req.op == "reset":
-            self.sim.reset()
-            self.pending.clear()
-            self.need_publish = True
+            self.reset()
         elif req.op == "teleport":
-            if req.robot not in self.sim.robots:
-                return Reply(ok=False, message=f"unknown robot {req.robot!r}")
-            self.sim.teleport(req.robot, req.x, req.y, req.theta)
+            try:
+                self.sim.teleport(req.robot, req.x, req.y, req.theta)
+            except TeleportError as exc:
+                return Reply(ok=False, message=clip(exc))
         elif req.op != "status":
-            return Reply(ok=False, message=f"unknown op {req.op!r}")
+            return Reply(ok=False, message=f"unknown op {clip(repr(req.op), 80)}")
         return Reply(ok=True, message=self.status())
+
+    def reset(self) -> None:
+        """A new run: tick 0 of a new epoch, every pending and per-robot command dropped (the
+        robots are rebuilt), tick 0 published next (at once unless paused). Commands still queued
+        for the old run carry its epoch and are dropped as stale when taken."""
+        old = self.sim.epoch
+        self.sim.reset()
+        self.pending.clear()
+        self.need_publish = True
+        self.finished = False
+        log.info("sim: reset at tick %d: epoch %d -> %d", self.sim.tick, old, self.sim.epoch)
 
     def status(self) -> str:
         return (
-            f"tick={self.sim.tick} t={self.sim.t:.3f} mode={self.options.mode} "
-            f"paused={self.paused} robots={len(self.sim.names)} rejected={self.rejected} "
-            f"ignored={self.ignored}"
+            f"tick={self.sim.tick} t={self.sim.t:.3f} epoch={self.sim.epoch} "
+            f"mode={self.options.mode} paused={self.paused} robots={len(self.sim.names)} "
+            f"rejected={self.rejected} ignored={self.ignored} stale={self.stale} "
+            f"bad_requests={self.bad_requests} publish_errors={self.publish_errors}"
         )
 
     def close(self) -> None:
@@ -202,12 +277,16 @@ def main(bus: busmod.BusConfig, options: SimOptions, stop: threading.Event | Non
         finally:
             log.info(
                 "sim: stopped at tick %d; rejected commands %d (undecodable %d, wrong "
-                "robot %d), ignored (unknown robot) %d",
+                "robot %d), ignored (unknown robot) %d, stale %d; bad control requests %d, "
+                "publish errors %d",
                 sim.tick,
                 svc.rejected,
                 svc.inbox.rejected,
                 svc.mismatched,
                 svc.ignored,
+                svc.stale,
+                svc.bad_requests,
+                svc.publish_errors,
             )
             svc.close()
             token.undeclare()

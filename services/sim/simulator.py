@@ -4,11 +4,17 @@ No Zenoh here: ``step(commands)`` advances ``dt`` s in ``substeps`` physics step
 ``odom``, ``sonar`` and ``truth`` return the current tick's messages. One numpy Generator seeded
 with ``seed`` drives every random draw (odometry error, sonar noise) in a fixed order, so the same
 seed and the same commands give the same run.
+
+Each run carries an ``epoch`` (docs/protocol.md, "Run epochs"): a random mark, new at every
+``reset()``, stamped on every Odom, Sonar and Truth (the service adds it to the Clock). It comes
+from ``secrets``, not the Generator, so it changes no draw: a seed's run is the same whatever its
+epoch. ``teleport`` refuses a pose outside the world or overlapping anything (``TeleportError``).
 """
 
 from __future__ import annotations
 
 import math
+import secrets
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -27,6 +33,22 @@ COLLISION_SLOP = 0.001
 
 FREE_MARGIN = 0.05
 """m: extra clearance demanded before a tick skips pymunk (see ``Simulator.step``)."""
+
+CLEARANCE_MAX = 1000.0
+"""m: the largest ``Truth.clearance`` reported. With nothing to measure against (a map with no
+walls or points and one robot) the distance is infinite, which no message may carry."""
+
+
+class TeleportError(ValueError):
+    """A teleport target the world cannot take: not finite, outside it, or overlapping."""
+
+
+def new_epoch(old: int | None = None) -> int:
+    """A random run mark in [1, 2**31], different from ``old``; never drawn from the RNG."""
+    while True:
+        epoch = secrets.randbits(31) + 1
+        if epoch != old:
+            return epoch
 
 
 @dataclass
@@ -53,7 +75,8 @@ class SimConfig:
 class Simulator:
     """Several robots in one world; see the module docstring."""
 
-    def __init__(self, data: MapData, config: SimConfig | None = None):
+    def __init__(self, data: MapData, config: SimConfig | None = None, epoch: int | None = None):
+        """``epoch``: the first run's mark (tests); None draws one (``new_epoch``)."""
         self.config = config or SimConfig()
         self.model = get_model(self.config.model)
         self.world = World(data)
@@ -63,6 +86,8 @@ class Simulator:
         self.sonar_model = SonarModel(self.model.sonar, self.config.sonar)
         self._radii = np.full(self.config.robots, self.model.radius)
         self.rejected = 0
+        self.epoch = _check_epoch(epoch) if epoch is not None else new_epoch()
+        self.extent = _extent(self.world, self.starts, self.model.radius)
         self._build()
 
     def _build(self) -> None:
@@ -131,16 +156,46 @@ class Simulator:
         self.tick += 1
         self._sense()
 
-    def reset(self) -> None:
-        """Back to tick 0: start poses, fresh odometry, no commands, the RNG reseeded."""
+    def reset(self, epoch: int | None = None) -> None:
+        """Back to tick 0 in a new epoch (``epoch``, or a fresh random one): start poses, fresh
+        odometry, every robot's command dropped, the RNG reseeded."""
+        self.epoch = _check_epoch(epoch) if epoch is not None else new_epoch(self.epoch)
         self._build()
 
-    def teleport(self, robot: str, x: float, y: float, theta: float) -> None:
-        """Move a robot (at rest) to a pose; its odometry does not notice, as when picked up."""
+    def teleport_problem(self, robot: str, x: float, y: float, theta: float) -> str | None:
+        """Why ``robot`` cannot be put at (x, y, theta), or None when it can: the pose must be
+        finite, inside ``extent`` and leave the body a clearance > 0 from every wall, point
+        and other robot. Reads nothing random, changes nothing."""
+        if robot not in self.robots:
+            return f"unknown robot {robot!r}"
         if not all(math.isfinite(v) for v in (x, y, theta)):
-            raise ValueError("teleport: pose not finite")
+            return "pose not finite"
+        x0, y0, x1, y1 = self.extent
+        if not (x0 <= x <= x1 and y0 <= y <= y1):
+            return (
+                f"({x:.6g}, {y:.6g}) is outside the world "
+                f"(x {x0:.3f}..{x1:.3f} m, y {y0:.3f}..{y1:.3f} m)"
+            )
+        radius = self.model.radius
+        wall = float(self.world.distance(np.array([[x, y]]))[0]) - radius
+        if not wall > 0.0:
+            return f"({x:.3f}, {y:.3f}) overlaps an obstacle (clearance {wall:.3f} m)"
+        for name, other in self.robots.items():
+            if name != robot:
+                ox, oy, _ = other.pose
+                gap = math.hypot(ox - x, oy - y) - 2.0 * radius
+                if not gap > 0.0:
+                    return f"({x:.3f}, {y:.3f}) overlaps robot {name} (clearance {gap:.3f} m)"
+        return None
+
+    def teleport(self, robot: str, x: float, y: float, theta: float) -> None:
+        """Move a robot (at rest) to a pose; its odometry does not notice, as when picked up.
+        ``TeleportError`` (and nothing moves) when ``teleport_problem`` names a reason."""
+        problem = self.teleport_problem(robot, x, y, theta)
+        if problem is not None:
+            raise TeleportError(f"teleport refused: {problem}")
         r = self.robots[robot]
-        r.place(x, y, theta)
+        r.place(x, y, wrap(theta))
         r.clear_command()
         self.space.reindex_shapes_for_body(r.body)
         self._sense()
@@ -157,7 +212,8 @@ class Simulator:
         self._index = {r.name: i for i, r in enumerate(robots)}
 
     def clearance(self) -> np.ndarray:
-        """This tick's ground-truth clearance (N,), m: body edge to the nearest obstacle."""
+        """This tick's ground-truth clearance (N,), m: body edge to the nearest obstacle, at
+        most ``CLEARANCE_MAX``."""
         if self._clearance is None:
             poses, n = self._poses, len(self._poses)
             clear = self.world.distance(poses[:, :2]) - self.model.radius
@@ -165,7 +221,7 @@ class Simulator:
                 d = poses[:, None, :2] - poses[None, :, :2]
                 dist = np.sqrt((d * d).sum(axis=2)) + np.diag(np.full(n, np.inf))
                 clear = np.minimum(clear, dist.min(axis=1) - 2.0 * self.model.radius)
-            self._clearance = clear
+            self._clearance = np.minimum(clear, CLEARANCE_MAX)
         return self._clearance
 
     def ranges(self) -> np.ndarray:
@@ -180,6 +236,7 @@ class Simulator:
             t=self.t,
             ranges=[float(v) for v in rs],
             max_range=self.config.sonar.max_range,
+            epoch=self.epoch,
         )
 
     def odom(self, robot: str) -> Odom:
@@ -198,6 +255,7 @@ class Simulator:
             left_ticks=left,
             right_ticks=right,
             stall=r.stall,
+            epoch=self.epoch,
         )
 
     def truth(self, robot: str) -> Truth:
@@ -214,6 +272,7 @@ class Simulator:
             w=r.true_w,
             clearance=float(self.clearance()[self._index[robot]]),
             collided=r.collided,
+            epoch=self.epoch,
         )
 
     def robot_info(self, robot: str) -> RobotInfo:
@@ -229,6 +288,31 @@ class Simulator:
             dt=self.config.dt,
             mode=mode,
         )
+
+
+def _check_epoch(epoch: int) -> int:
+    if type(epoch) is not int or not 1 <= epoch <= 2**53:
+        raise ValueError(f"epoch must be an int in [1, 2**53], got {epoch!r}")
+    return epoch
+
+
+def _extent(world: World, starts, radius: float) -> tuple[float, float, float, float]:
+    """(x0, y0, x1, y1) m: the bounding box of the walls, the points and the start poses, grown
+    by one robot radius: where a teleport may put a robot."""
+    xs = [p[0] for p in starts]
+    ys = [p[1] for p in starts]
+    if len(world.segments):
+        xs += [world.segments[:, [0, 2]].min(), world.segments[:, [0, 2]].max()]
+        ys += [world.segments[:, [1, 3]].min(), world.segments[:, [1, 3]].max()]
+    if len(world.points):
+        xs += [world.points[:, 0].min(), world.points[:, 0].max()]
+        ys += [world.points[:, 1].min(), world.points[:, 1].max()]
+    return (
+        float(min(xs)) - radius,
+        float(min(ys)) - radius,
+        float(max(xs)) + radius,
+        float(max(ys)) + radius,
+    )
 
 
 def _on_wall(arbiter: pymunk.Arbiter, space, data) -> None:
