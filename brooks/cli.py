@@ -45,7 +45,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"brooks: unknown command {name!r}\n\n{usage()}", file=sys.stderr, end="")
         return 2
     module, func = COMMANDS[name][0].split(":")
-    return int(getattr(importlib.import_module(module), func)(rest) or 0)
+    try:
+        return int(getattr(importlib.import_module(module), func)(rest) or 0)
+    except KeyboardInterrupt:  # Ctrl-C before a command set its own handler: no traceback
+        print(f"brooks {name}: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

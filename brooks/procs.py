@@ -23,6 +23,20 @@ def _die_with_parent() -> None:
         pass
 
 
+def proc_state(pid: int) -> str:
+    """The one-letter state of process ``pid`` from ``/proc/PID/stat`` ("R", "S", "T", ...);
+    "" when it cannot be read (no such process, not Linux)."""
+    try:
+        with open(f"/proc/{int(pid)}/stat", "rb") as f:
+            stat = f.read(4096)
+    except OSError:
+        return ""
+    # "PID (COMM) STATE ...": COMM may hold spaces and parentheses, so split at the last ")"
+    _, sep, rest = stat.rpartition(b")")
+    fields = rest.split()
+    return fields[0].decode("ascii", "replace") if sep and fields else ""
+
+
 def free_port() -> int:
     """A TCP port on 127.0.0.1 that was free a moment ago."""
     with socket.socket() as s:
@@ -58,11 +72,16 @@ class Child:
     def alive(self) -> bool:
         return self.proc.poll() is None
 
+    def stopped(self) -> bool:
+        """True while the process is stopped by a signal (SIGSTOP, SIGTSTP; or traced)."""
+        return self.alive() and proc_state(self.pid) in ("T", "t")
+
     def stop(self, timeout: float = 5.0) -> int | None:
         """SIGTERM, then SIGKILL after ``timeout`` s; returns the exit code."""
         if self.proc.poll() is None:
             try:
                 self.proc.send_signal(signal.SIGTERM)
+                self.proc.send_signal(signal.SIGCONT)  # a stopped child acts on it at once
                 self.proc.wait(timeout)
             except subprocess.TimeoutExpired:
                 self.proc.kill()

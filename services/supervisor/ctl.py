@@ -1,21 +1,67 @@
-"""``brooks ps | kill | start | restart | swap | down``: talk to a running supervisor."""
+"""``brooks ps | kill | start | restart | swap | down``: talk to a running supervisor.
+
+Every command answers: with no router it says so after ``CONNECT_TIMEOUT_S`` and exits 1; the
+request runs on a worker thread, so Ctrl-C ends the wait at once (exit 130) even while Zenoh is
+blocked inside a connect or a query.
+"""
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+import threading
 
 from brooks import bus
+from brooks.logs import clip
 from brooks.messages import SupervisorReply, SupervisorRequest
+from services.supervisor.table import MAX_PARAMS, encode_params, parse_params
+
+CONNECT_TIMEOUT_S = 1.0
+"""s to reach the router before saying that no stack is running."""
+EXIT_INTERRUPTED = 130
+"""Exit status after Ctrl-C (128 + SIGINT), as a shell reports it."""
+
+
+class NoRouter(Exception):
+    """No Zenoh router answered at the configured endpoints."""
 
 
 def call(bus_config: bus.BusConfig, req: SupervisorRequest, timeout: float = 30.0):
-    """Send one request to ``<ns>/supervisor``; the reply, or None if no supervisor answered."""
-    with bus.open_session(bus_config) as session:
+    """Send one request to ``<ns>/supervisor``; the reply, or None if no supervisor answered.
+
+    Raises NoRouter if the router cannot be reached within ``bus_config.connect_timeout``."""
+    try:
+        session = bus.open_session(bus_config)
+    except Exception as exc:  # zenoh.ZError: nothing listening there
+        raise NoRouter(str(exc)) from None
+    with session:
         replies = bus.request(
             session, bus_config.keys.supervisor(), req, SupervisorReply, timeout=timeout
         )
     return replies[0] if replies else None
+
+
+def call_interruptibly(bus_config: bus.BusConfig, req: SupervisorRequest, timeout: float):
+    """``call`` on a worker thread; the main thread waits, so SIGINT stays deliverable.
+
+    Returns ``("reply", reply_or_None)`` or ``("norouter", reason)``; KeyboardInterrupt
+    propagates from the wait."""
+    out: list = []
+
+    def work():
+        try:
+            out.append(("reply", call(bus_config, req, timeout)))
+        except NoRouter as exc:
+            out.append(("norouter", str(exc)))
+        except Exception as exc:  # zenoh errors mid-request
+            out.append(("error", str(exc)))
+
+    worker = threading.Thread(target=work, name="brooks-ctl", daemon=True)
+    worker.start()
+    # (connect + query + closing the session) at most; the wait is interruptible by Ctrl-C
+    worker.join((bus_config.connect_timeout or 0) + timeout + 5.0)
+    return out[0] if out else ("error", "no answer from the Zenoh session")
 
 
 def format_table(reply: SupervisorReply) -> str:
@@ -38,27 +84,80 @@ def format_table(reply: SupervisorReply) -> str:
     )
 
 
-def _run(op: str, argv: list[str], needs_name: bool = False, needs_impl: bool = False) -> int:
-    parser = argparse.ArgumentParser(prog=f"brooks {op}")
+def _parser(command: str, needs_name: bool, needs_impl: bool) -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog=f"brooks {command}")
     if needs_name:
         parser.add_argument("name", help="service name (see brooks ps)")
     if needs_impl:
         parser.add_argument("impl", help="registered behaviour to run instead")
+    if command == "start":
+        parser.add_argument(
+            "--param",
+            action="append",
+            default=[],
+            metavar="KEY=VALUE",
+            help=f"behaviour constructor argument (repeatable, at most {MAX_PARAMS})",
+        )
     parser.add_argument("--timeout", type=float, default=30.0, help="seconds to wait for a reply")
+    parser.add_argument(
+        "--port",
+        type=int,
+        default=None,
+        help="shorthand for --connect tcp/127.0.0.1:PORT (the port `brooks up --port` used)",
+    )
     bus.add_bus_args(parser)
+    return parser
+
+
+def _run(
+    op: str, argv: list[str], command: str, needs_name: bool = False, needs_impl: bool = False
+) -> int:
+    parser = _parser(command, needs_name, needs_impl)
     args = parser.parse_args(argv)
+    if args.port is not None:
+        if args.connect:
+            parser.error("give --port or --connect, not both")
+        if not 0 < args.port < 65536:
+            parser.error(f"--port {args.port}: expected 1-65535")
+        args.connect = [f"tcp/127.0.0.1:{args.port}"]
+    if args.timeout <= 0:
+        parser.error(f"--timeout {args.timeout}: must be positive")
     cfg = bus.bus_from_args(args, parser)
-    req = SupervisorRequest(op=op, name=getattr(args, "name", ""), impl=getattr(args, "impl", ""))
-    reply = call(cfg, req, args.timeout)
+    cfg.connect_timeout = CONNECT_TIMEOUT_S
+    impl = getattr(args, "impl", "")
+    if command == "start":
+        try:
+            parse_params(encode_params(args.param))
+        except ValueError as exc:
+            parser.error(str(exc))
+        impl = encode_params(args.param)  # the start request carries its params in ``impl``
+    req = SupervisorRequest(op=op, name=getattr(args, "name", ""), impl=impl)
+    try:
+        kind, value = call_interruptibly(cfg, req, args.timeout)
+    except KeyboardInterrupt:
+        print(f"brooks {command}: interrupted", file=sys.stderr, flush=True)
+        os._exit(EXIT_INTERRUPTED)  # a Zenoh thread may still be blocked: do not wait for it
+    where = ", ".join(cfg.connect) or "(no endpoint)"
+    if kind == "norouter":
+        print(
+            f"brooks {command}: no Brooks stack reachable at {where} "
+            f"(is `brooks up` running? if it used --port N, add --port N here)",
+            file=sys.stderr,
+        )
+        return 1
+    if kind == "error":
+        print(f"brooks {command}: {clip(value)}", file=sys.stderr)
+        return 1
+    reply = value
     if reply is None:
         print(
-            f"brooks {op}: no supervisor answered on {cfg.keys.supervisor()} "
-            f"(is `brooks up` running?)",
+            f"brooks {command}: no supervisor answered on {cfg.keys.supervisor()} at {where} "
+            f"(is `brooks up` running, with this --namespace?)",
             file=sys.stderr,
         )
         return 1
     if not reply.ok:
-        print(f"brooks {op}: {reply.message}", file=sys.stderr)
+        print(f"brooks {command}: {reply.message}", file=sys.stderr)
         return 1
     if op == "list":
         print(format_table(reply))
@@ -68,24 +167,24 @@ def _run(op: str, argv: list[str], needs_name: bool = False, needs_impl: bool = 
 
 
 def cli_ps(argv):
-    return _run("list", argv)
+    return _run("list", argv, "ps")
 
 
 def cli_kill(argv):
-    return _run("kill", argv, needs_name=True)
+    return _run("kill", argv, "kill", needs_name=True)
 
 
 def cli_start(argv):
-    return _run("start", argv, needs_name=True)
+    return _run("start", argv, "start", needs_name=True)
 
 
 def cli_restart(argv):
-    return _run("restart", argv, needs_name=True)
+    return _run("restart", argv, "restart", needs_name=True)
 
 
 def cli_swap(argv):
-    return _run("swap", argv, needs_name=True, needs_impl=True)
+    return _run("swap", argv, "swap", needs_name=True, needs_impl=True)
 
 
 def cli_down(argv):
-    return _run("down", argv)
+    return _run("down", argv, "down")

@@ -1,12 +1,15 @@
-"""Waiting for a stack to be ready, and starting a lock-step run only once it is.
+"""Liveliness of the stack: waiting for it to be ready, and watching each process's token.
 
 In lock-step the simulator waits paused at tick 0; it is resumed once every behaviour, arbiter and
 mapper holds its liveliness token, so every run with the same seed sees the same first tick.
+``TokenWatch`` tells the supervisor which process has lost its ``<ns>/alive/<process>`` token
+(``brooks ps`` then says ``silent``).
 """
 
 from __future__ import annotations
 
 import logging
+import threading
 import time
 
 import zenoh
@@ -83,3 +86,50 @@ def resume_when_ready(
         return False
     log.info("stack ready; simulation resumed")
     return True
+
+
+SILENT_GRACE_S = 10.0
+"""s after a process starts before a missing token counts (start-up: imports, joining)."""
+SILENT_AFTER_S = 3.0
+"""s a token must have been absent for its process to be ``silent`` (over the 2 s lease)."""
+
+
+class TokenWatch:
+    """One liveliness subscriber on ``<ns>/alive/*``: when each wanted token came or went.
+
+    Only names in ``wanted`` (the supervisor's own process names, replaced whole when its table
+    changes) are kept, so tokens declared by anyone else on the bus cost nothing.
+    """
+
+    def __init__(self, session: zenoh.Session, keys: Keys, wanted=frozenset()):
+        self.wanted: frozenset[str] = frozenset(wanted)
+        self._lock = threading.Lock()
+        self._present: dict[str, bool] = {}
+        self._since: dict[str, float] = {}  # monotonic time of the last change
+        self._sub = session.liveliness().declare_subscriber(
+            keys.alive_all(), self._on, history=True
+        )
+
+    def _on(self, sample: zenoh.Sample) -> None:
+        name = str(sample.key_expr).rsplit("/", 1)[-1]
+        if name not in self.wanted:
+            return
+        present = sample.kind == zenoh.SampleKind.PUT
+        with self._lock:
+            self._present[name] = present
+            self._since[name] = time.monotonic()
+            for old in [n for n in self._present if n not in self.wanted]:
+                del self._present[old], self._since[old]
+
+    def silent(self, name: str, started: float, now: float | None = None) -> bool:
+        """True if the process ``name`` (started at monotonic ``started``) is past its first
+        ``SILENT_GRACE_S`` and its token has been absent for over ``SILENT_AFTER_S``."""
+        now = time.monotonic() if now is None else now
+        with self._lock:
+            if self._present.get(name, False):
+                return False
+            absent_since = max(self._since.get(name, started), started)
+        return now - started > SILENT_GRACE_S and now - absent_since > SILENT_AFTER_S
+
+    def undeclare(self) -> None:
+        self._sub.undeclare()

@@ -1,9 +1,12 @@
 """The supervisor: runs the service table as child processes, restarts what dies, serves live ops.
 
-Each service is its own ``python -m brooks ...`` process with a log file. A crashed service is
-restarted with exponential backoff (0.5 s doubling to 10 s, reset after 30 s of uptime). The
-``<ns>/supervisor`` queryable takes list, kill, start, restart, swap and down; requests are handed
-to the supervisor's own thread, so no Zenoh callback ever blocks.
+Each service is its own ``python -m brooks ...`` process with a log file named after its row
+(``<log_dir>/<service>.log``; a name is checked before any file is named after it). A crashed
+service is restarted with exponential backoff (0.5 s doubling to 10 s, reset after 30 s of
+uptime). The ``<ns>/supervisor`` queryable takes list, kill, start, restart, swap and down;
+requests are handed to the supervisor's own thread, so no Zenoh callback ever blocks, and every
+request is answered: a bad one with ``SupervisorReply(ok=False)`` and a short reason, never an
+exception. Names must be rows of the table, or a registered behaviour on a robot of this stack.
 """
 
 from __future__ import annotations
@@ -19,10 +22,25 @@ from pathlib import Path
 import zenoh
 
 from brooks import bus
-from brooks.codec import DecodeError, decode, encode
+from brooks.codec import DecodeError, decode, encode, max_bytes
+from brooks.logs import clip
 from brooks.messages import Desire, ServiceInfo, SupervisorReply, SupervisorRequest
 from brooks.procs import Child
-from services.supervisor.table import ServiceSpec, behaviour_spec
+from services.supervisor.ready import TokenWatch
+from services.supervisor.table import (
+    ServiceSpec,
+    arbiter_required,
+    behaviour_spec,
+    check_name,
+    check_params,
+    check_registered,
+    default_priority,
+    mapper_has_store,
+    new_behaviour_spec,
+    parse_params,
+    process_name,
+    with_params,
+)
 
 log = logging.getLogger("brooks.supervisor")
 
@@ -31,6 +49,9 @@ BACKOFF_MAX_S = 10.0
 HEALTHY_AFTER_S = 30.0
 SWAP_TIMEOUT_S = 20.0
 STOP_ORDER = ("viewer", "behaviour", "arbiter", "mapper", "sim")
+MAX_QUEUED = 64
+"""Requests waiting for the supervisor's thread; more are answered "busy" at once."""
+OPS = ("list", "kill", "start", "restart", "swap", "down")
 
 
 @dataclass
@@ -52,19 +73,41 @@ class Supervisor:
         self.bus = bus_config
         self.keys = bus_config.keys
         self.log_dir = Path(log_dir)
+        for spec in table:
+            check_name(spec.name, "service name")
         self.slots: dict[str, Slot] = {s.name: Slot(s) for s in table}
-        self.requests: queue.SimpleQueue = queue.SimpleQueue()
+        self.robots = sorted({s.robot for s in table if s.robot}, key=_robot_order)
+        self.requests: queue.Queue = queue.Queue(MAX_QUEUED)
         self.stop = threading.Event()
+        self.watch: TokenWatch | None = None  # set by run(); None: no ``silent`` state
         self._lock = threading.RLock()
 
     # process control -----------------------------------------------------------------------
+    def store_path(self, spec: ServiceSpec) -> Path:
+        """A mapper's durable map file: ``<log_dir>/<service name>.map``."""
+        return self.log_dir / f"{check_name(spec.name, 'service name')}.map"
+
     def _spawn(self, slot: Slot) -> None:
-        args = [*slot.spec.args, *self.bus.to_args()]
-        slot.child = Child(slot.spec.name, args, self.log_dir / f"{slot.spec.name}.log")
+        name = check_name(slot.spec.name, "service name")
+        args = [*slot.spec.args]
+        if slot.spec.kind == "mapper" and mapper_has_store():
+            args += ["--store", str(self.store_path(slot.spec))]
+        args += self.bus.to_args()
+        slot.child = Child(name, args, self.log_dir / f"{name}.log")
         slot.state = "running"
-        log.info("started %s (pid %d)", slot.spec.name, slot.child.pid)
+        self._update_wanted()
+        log.info("started %s (pid %d)", name, slot.child.pid)
+
+    def _update_wanted(self) -> None:
+        if self.watch is not None:
+            self.watch.wanted = frozenset(process_name(s.spec) for s in self.slots.values())
 
     def start_all(self) -> None:
+        """Start every row; a new stack is a new map, so each mapper's store is deleted first
+        (a restart later keeps it)."""
+        for slot in self.slots.values():
+            if slot.spec.kind == "mapper":
+                self.store_path(slot.spec).unlink(missing_ok=True)
         for slot in self.slots.values():
             self._spawn(slot)
 
@@ -90,7 +133,12 @@ class Supervisor:
                     slot.backoff_s = min(slot.backoff_s * 2, BACKOFF_MAX_S)
                 elif slot.state == "backoff" and now >= slot.restart_at:
                     slot.restarts += 1
-                    self._spawn(slot)
+                    try:
+                        self._spawn(slot)
+                    except OSError as exc:  # no log file, no fork: try again later
+                        log.error("cannot start %s: %s", slot.spec.name, clip(exc))
+                        slot.state = "backoff"
+                        slot.restart_at = now + slot.backoff_s
 
     def kill(self, name: str) -> str:
         slot = self._slot(name)
@@ -100,15 +148,34 @@ class Supervisor:
             slot.state = "stopped"
         return f"{name} stopped"
 
-    def start(self, name: str) -> str:
+    def start(self, name: str, params: dict[str, str] | None = None) -> str:
+        """Start a stopped row, or a registered behaviour on one of the stack's robots.
+
+        ``params`` (KEY -> VALUE text, as ``--param``) replace the row's values for those keys;
+        they are checked by building the behaviour here first, so a bad one is refused, not
+        restarted for ever."""
         with self._lock:
             slot = self.slots.get(name)
-            if slot is None:
-                slot = self._new_behaviour_slot(name)
-            if slot.state == "running" and slot.child and slot.child.alive():
+            new = slot is None
+            if new:
+                slot = Slot(new_behaviour_spec(name, self.robots))
+            running = slot.state == "running" and slot.child and slot.child.alive()
+            if running and params:
+                raise ValueError(
+                    f"{name} is running; `brooks kill {name}` first to change its parameters"
+                )
+            if running:
                 return f"{name} is already running"
+            if params:
+                if slot.spec.kind != "behaviour":
+                    raise ValueError(f"{name} is a {slot.spec.kind}; only behaviours take --param")
+                spec = with_params(slot.spec, params)
+                check_params(spec)
+                slot.spec = spec
+            if new:
+                self.slots[name] = slot
             self._spawn(slot)
-        return f"{name} started"
+        return f"{name} started" + (f" with {_show(params)}" if params else "")
 
     def restart(self, name: str) -> str:
         slot = self._slot(name)
@@ -121,15 +188,23 @@ class Supervisor:
 
     def swap(self, name: str, impl: str, timeout: float = SWAP_TIMEOUT_S) -> str:
         """Make-before-break: start ``impl`` at ``name``'s priority, wait for its first desire,
-        then stop ``name``. The new service is named after ``impl``."""
+        then stop ``name``. The new service is named after ``impl`` and runs with its class's
+        default parameters. Refused for a required behaviour (the robot would stop)."""
         old = self._slot(name)
         if old.spec.kind != "behaviour":
             raise ValueError(f"{name} is not a behaviour")
-        _check_registered(impl)
+        check_name(impl, "behaviour")
+        check_registered(impl)
         robot = old.spec.robot
+        old_name = old.spec.args[old.spec.args.index("--name") + 1]
+        if old_name in self._required(robot):
+            raise ValueError(
+                f"{name} is required by {robot}'s arbiter (--require): without it the robot "
+                f"stops, so it cannot be swapped out; start {impl} beside it instead"
+            )
         priority = old.spec.priority
         if priority is None:
-            priority = _default_priority(old.spec.impl)
+            priority = default_priority(old.spec.impl)
         new_spec = behaviour_spec(
             impl, robot, seed=zlib.crc32(impl.encode()) % 10_000, priority=priority
         )
@@ -152,7 +227,23 @@ class Supervisor:
             if old.child:
                 old.child.stop()
             del self.slots[name]
+            self._update_wanted()
         return f"{name} swapped for {new_spec.name} (priority {priority})"
+
+    def state_of(self, slot: Slot, now: float) -> str:
+        """``running``, ``stalled`` (stopped by a signal), ``silent`` (its liveliness token has
+        been gone for over 3 s after its first 10 s), ``exited``, ``stopped`` or ``backoff``."""
+        child = slot.child
+        if slot.state != "running":
+            return slot.state
+        if child is None or not child.alive():
+            return "exited"
+        if child.stopped():
+            return "stalled"
+        watch = self.watch
+        if watch is not None and watch.silent(process_name(slot.spec), child.started, now):
+            return "silent"
+        return "running"
 
     def table(self) -> list[ServiceInfo]:
         now = time.monotonic()
@@ -160,14 +251,13 @@ class Supervisor:
         with self._lock:
             for slot in self.slots.values():
                 alive = slot.child is not None and slot.child.alive()
-                state = slot.state if (alive or slot.state != "running") else "exited"
                 rows.append(
                     ServiceInfo(
                         name=slot.spec.name,
                         kind=slot.spec.kind,
                         impl=slot.spec.impl,
                         pid=slot.child.pid if alive else 0,
-                        state=state,
+                        state=self.state_of(slot, now),
                         restarts=slot.restarts,
                         uptime_s=(now - slot.child.started) if alive else 0.0,
                     )
@@ -185,43 +275,80 @@ class Supervisor:
 
     # requests --------------------------------------------------------------------------------
     def handle(self, req: SupervisorRequest) -> SupervisorReply:
+        """Carry out one request; never raises: every failure is ``ok=False`` and a short reason."""
         try:
-            if req.op == "list":
-                return SupervisorReply(ok=True, services=self.table())
-            if req.op == "down":
-                self.stop.set()
-                return SupervisorReply(ok=True, message="shutting down")
-            ops = {"kill": self.kill, "start": self.start, "restart": self.restart}
-            if req.op in ops:
-                return SupervisorReply(
-                    ok=True, message=ops[req.op](req.name), services=self.table()
-                )
-            if req.op == "swap":
-                return SupervisorReply(
-                    ok=True, message=self.swap(req.name, req.impl), services=self.table()
-                )
-            return SupervisorReply(ok=False, message=f"unknown op {req.op!r}")
+            return self._handle(req)
         except (KeyError, ValueError, RuntimeError) as exc:
-            return SupervisorReply(ok=False, message=str(exc).strip("'\""))
+            text = exc.args[0] if exc.args else str(exc)
+            return SupervisorReply(ok=False, message=clip(text))
+        except Exception as exc:  # a bug or an OS error must not take the stack down
+            log.exception("supervisor request %s failed", clip(req.op, 40))
+            return SupervisorReply(ok=False, message=f"error: {clip(exc)}")
+
+    def _handle(self, req: SupervisorRequest) -> SupervisorReply:
+        if req.op not in OPS:
+            return SupervisorReply(
+                ok=False, message=f"unknown op {clip(req.op, 40)!r}; ops: {', '.join(OPS)}"
+            )
+        if req.op == "list":
+            return self._fit(SupervisorReply(ok=True, services=self.table()))
+        if req.op == "down":
+            self.stop.set()
+            return SupervisorReply(ok=True, message="shutting down")
+        check_name(req.name, "service name")
+        if req.op == "kill":
+            message = self.kill(req.name)
+        elif req.op == "restart":
+            message = self.restart(req.name)
+        elif req.op == "start":
+            message = self.start(req.name, parse_params(req.impl))
+        else:
+            message = self.swap(req.name, req.impl)
+        return self._fit(SupervisorReply(ok=True, message=message, services=self.table()))
+
+    @staticmethod
+    def _fit(reply: SupervisorReply) -> SupervisorReply:
+        """Drop table rows until the reply is within SupervisorReply's size limit."""
+        limit = max_bytes(SupervisorReply) - 512
+        rows = list(reply.services or [])
+        while rows and len(encode(reply)) > limit:
+            rows = rows[: len(rows) * 3 // 4]
+            reply = SupervisorReply(
+                ok=reply.ok,
+                message=f"{reply.message} (table cut to {len(rows)} rows)".strip(),
+                services=rows,
+            )
+        return reply
 
     def on_query(self, query: zenoh.Query) -> None:
         """Zenoh thread: hand the query over; the supervisor's thread replies."""
-        self.requests.put(query)
+        try:
+            self.requests.put_nowait(query)
+        except queue.Full:
+            bus.answer(query, SupervisorReply(ok=False, message="supervisor busy; try again"))
 
     def _serve_one(self, query: zenoh.Query) -> None:
         try:
-            payload = query.payload.to_bytes() if query.payload is not None else b""
-            reply = self.handle(decode(payload, SupervisorRequest))
+            req = bus.read_request(query, SupervisorRequest)
         except DecodeError as exc:
-            log.warning("rejected supervisor request: %s", exc)
-            reply = SupervisorReply(ok=False, message=f"bad request: {exc}")
-        query.reply(query.key_expr, encode(reply))
-        query.drop()
+            log.warning("rejected supervisor request: %s", clip(exc))
+            reply = SupervisorReply(ok=False, message=f"bad request: {clip(exc)}")
+        except Exception as exc:  # zenoh errors reading the payload
+            reply = SupervisorReply(ok=False, message=f"bad request: {clip(exc)}")
+        else:
+            reply = self.handle(req)
+        bus.answer(query, reply)
+        try:
+            query.drop()
+        except Exception:  # already gone
+            pass
 
     def run(self, session: zenoh.Session, on_ready=None) -> None:
         """Serve requests and restart the fallen until ``self.stop`` is set; then shut down."""
         queryable = session.declare_queryable(self.keys.supervisor(), self.on_query)
         token = session.liveliness().declare_token(self.keys.alive("supervisor"))
+        self.watch = TokenWatch(session, self.keys)
+        self._update_wanted()
         try:
             self.start_all()
             if on_ready is not None:
@@ -234,25 +361,32 @@ class Supervisor:
                 self.poll()
         finally:
             self.shutdown()
+            self.watch.undeclare()
             token.undeclare()
             queryable.undeclare()
+
+    def _required(self, robot: str) -> list[str]:
+        """The behaviour names ``robot``'s arbiter requires."""
+        return [
+            n
+            for s in self.slots.values()
+            if s.spec.kind == "arbiter" and s.spec.robot == robot
+            for n in arbiter_required(s.spec)
+        ]
 
     def _slot(self, name: str) -> Slot:
         slot = self.slots.get(name)
         if slot is None:
-            raise KeyError(f"no service named {name!r}; have {', '.join(self.slots)}")
+            raise KeyError(clip(f"no service named {name!r}; have {', '.join(self.slots)}"))
         return slot
 
-    def _new_behaviour_slot(self, name: str) -> Slot:
-        """``start NAME`` for a registered behaviour not in the table: add it for robot r0."""
-        impl, _, robot = name.partition(".")
-        _check_registered(impl)
-        spec = behaviour_spec(impl, robot or "r0", seed=zlib.crc32(impl.encode()) % 10_000)
-        if spec.name != name:
-            raise KeyError(f"no service named {name!r}")
-        slot = Slot(spec)
-        self.slots[name] = slot
-        return slot
+
+def _robot_order(robot: str):
+    return (len(robot), robot)
+
+
+def _show(params: dict[str, str]) -> str:
+    return clip(" ".join(f"{k}={v}" for k, v in sorted(params.items())))
 
 
 def _set_if_desire(sample: zenoh.Sample, event: threading.Event) -> None:
@@ -261,21 +395,3 @@ def _set_if_desire(sample: zenoh.Sample, event: threading.Event) -> None:
     except DecodeError:
         return
     event.set()
-
-
-def _registered() -> list[str]:
-    from services.behaviours.base import registered
-
-    return list(registered())
-
-
-def _check_registered(impl: str) -> None:
-    names = _registered()
-    if impl not in names:
-        raise ValueError(f"{impl!r} is not a registered behaviour; registered: {', '.join(names)}")
-
-
-def _default_priority(impl: str) -> int:
-    from services.behaviours.base import load_behaviour
-
-    return int(load_behaviour(impl).priority)

@@ -1,15 +1,26 @@
 """The service table: which processes make up a stack, built only from fixed templates.
 
 A ``ServiceSpec`` is a name plus the ``brooks`` subcommand arguments that start it. Nothing that
-arrives over the network becomes an argument except a registered behaviour's name, so no command
-string from a message is ever executed.
+arrives over the network becomes an argument except a registered behaviour's name, a robot of the
+stack and ``--param KEY=VALUE`` items (each one argv entry, checked by building the behaviour
+first), so no command string from a message is ever executed. Names are key chunks of at most
+64 characters, so a file named after a service stays in its folder.
 """
 
 from __future__ import annotations
 
+import zlib
 from dataclasses import dataclass, field, replace
 
+from brooks.codec import MAX_NAME
+from brooks.keys import check_chunk
+from brooks.logs import clip
+
 DEFAULT_BEHAVIOURS = ("avoid", "follow", "wander")
+MAX_PARAMS = 16
+"""Most ``--param KEY=VALUE`` pairs one ``brooks start`` may carry."""
+MAX_PARAM_VALUE = 200
+"""Longest parameter value, characters."""
 
 
 @dataclass(frozen=True)
@@ -73,8 +84,92 @@ def behaviour_spec(
     return ServiceSpec(scoped(name, robot), "behaviour", tuple(args), robot, impl, priority)
 
 
+def check_name(text: str, what: str = "name") -> str:
+    """``text`` if it is a safe key chunk of at most ``MAX_NAME`` characters, else ValueError
+    (the message is short whatever ``text`` was)."""
+    if not isinstance(text, str) or len(text) > MAX_NAME:
+        size = len(text) if isinstance(text, str) else 0
+        raise ValueError(f"{what} too long ({size} characters, at most {MAX_NAME})")
+    return check_chunk(text, what)
+
+
+def required_behaviours(impls) -> list[str]:
+    """Those of ``impls`` whose class says ``required = True`` (the robot stops without them)."""
+    from services.behaviours.base import load_behaviour
+
+    return [i for i in impls if getattr(load_behaviour(i), "required", False)]
+
+
+def arbiter_required(spec: ServiceSpec) -> list[str]:
+    """The behaviour names an arbiter spec passes to ``--require`` (none: [])."""
+    if spec.kind != "arbiter" or "--require" not in spec.args:
+        return []
+    return [n for n in spec.args[spec.args.index("--require") + 1].split(",") if n]
+
+
+def process_name(spec: ServiceSpec) -> str:
+    """The name of the liveliness token ``<ns>/alive/<process>`` the spec's process holds:
+    sim, viewer, arbiter.<robot>, mapper.<robot>, <behaviour name>.<robot>."""
+    if spec.kind == "behaviour":
+        return f"{spec.args[spec.args.index('--name') + 1]}.{spec.robot}"
+    if spec.kind in ("arbiter", "mapper"):
+        return f"{spec.kind}.{spec.robot}"
+    return spec.kind
+
+
+def spec_params(spec: ServiceSpec) -> dict[str, str]:
+    """The ``--param KEY=VALUE`` pairs of a behaviour spec."""
+    out = {}
+    for i, arg in enumerate(spec.args[:-1]):
+        if arg == "--param":
+            key, _, value = spec.args[i + 1].partition("=")
+            out[key] = value
+    return out
+
+
+def with_params(spec: ServiceSpec, params: dict[str, str]) -> ServiceSpec:
+    """``spec`` with ``params`` merged over its own (a given key replaces the table's value)."""
+    args, i = [], 0
+    while i < len(spec.args):
+        if spec.args[i] == "--param" and i + 1 < len(spec.args):
+            i += 2
+            continue
+        args.append(spec.args[i])
+        i += 1
+    for key, value in sorted({**spec_params(spec), **params}.items()):
+        args += ["--param", f"{key}={value}"]
+    return replace(spec, args=tuple(args))
+
+
+def encode_params(params: list[str]) -> str:
+    """``KEY=VALUE`` items as the one text ``brooks start`` sends in the request's ``impl``
+    field (one item a line); ``parse_params`` reads it back."""
+    return "\n".join(params)
+
+
+def parse_params(text: str) -> dict[str, str]:
+    """``KEY=VALUE`` lines -> dict; ValueError (short message) for anything malformed."""
+    out: dict[str, str] = {}
+    lines = [ln for ln in (text or "").split("\n") if ln]
+    if len(lines) > MAX_PARAMS:
+        raise ValueError(f"{len(lines)} parameters, at most {MAX_PARAMS}")
+    for line in lines:
+        key, sep, value = line.partition("=")
+        if not sep or not key.isidentifier() or len(key) > MAX_NAME or not key.isascii():
+            raise ValueError(f"parameter {line[:40]!r}: expected KEY=VALUE, KEY an identifier")
+        if len(value) > MAX_PARAM_VALUE or not value.isprintable():
+            raise ValueError(
+                f"parameter {key}: value must be printable, at most {MAX_PARAM_VALUE} characters"
+            )
+        out[key] = value
+    return out
+
+
 def build_table(opts: StackOptions) -> list[ServiceSpec]:
-    """The stack in start order: simulator, then per robot mapper, behaviours, arbiter; viewer."""
+    """The stack in start order: simulator, then per robot mapper, behaviours, arbiter; viewer.
+
+    Each arbiter gets ``--require`` with the table's behaviours whose class has ``required =
+    True``: without one of them live and answering, it commands a stop."""
     sim = [
         "sim",
         "--map",
@@ -101,6 +196,7 @@ def build_table(opts: StackOptions) -> list[ServiceSpec]:
     if opts.odom_error is not None:
         sim += ["--odom-error", repr(opts.odom_error)]
     table = [ServiceSpec("sim", "sim", tuple(sim))]
+    required = required_behaviours(opts.behaviours)
     for i, robot in enumerate(robot_ids(opts.robots)):
         if opts.mapper:
             # the occupancy grid suits the cone sonar and blurs MobileSim's single ray
@@ -109,9 +205,10 @@ def build_table(opts: StackOptions) -> list[ServiceSpec]:
         for j, impl in enumerate(opts.behaviours):
             seed = opts.seed * 1000 + i * 100 + j
             table.append(behaviour_spec(impl, robot, seed, opts.params.get(impl)))
-        table.append(
-            ServiceSpec(scoped("arbiter", robot), "arbiter", ("arbiter", "--robot", robot), robot)
-        )
+        arbiter = ("arbiter", "--robot", robot)
+        if required:
+            arbiter += ("--require", ",".join(required))
+        table.append(ServiceSpec(scoped("arbiter", robot), "arbiter", arbiter, robot))
     if opts.viewer:
         table.append(ServiceSpec("viewer", "viewer", ("viewer", "--port", str(opts.viewer_port))))
     return table
@@ -119,3 +216,77 @@ def build_table(opts: StackOptions) -> list[ServiceSpec]:
 
 def with_priority(spec: ServiceSpec, priority: int) -> ServiceSpec:
     return replace(spec, priority=priority)
+
+
+def new_behaviour_spec(name: str, robots: list[str]) -> ServiceSpec:
+    """The row ``start NAME`` adds for a registered behaviour not in the table: ``IMPL`` runs
+    on r0, ``IMPL.rN`` on robot rN, which must be one of ``robots`` (KeyError otherwise)."""
+    impl, dot, robot = name.rpartition(".")
+    known = registered()
+    if not dot or name in known:
+        impl, robot = name, "r0"
+    elif robot == "r0":
+        raise KeyError(f"no service named {name!r} (robot r0's services have no suffix)")
+    if robot not in robots:
+        raise KeyError(clip(f"no robot {robot!r} in this stack (robots: {', '.join(robots)})"))
+    check_registered(impl)
+    spec = behaviour_spec(impl, robot, seed=zlib.crc32(impl.encode()) % 10_000)
+    if spec.name != name:
+        raise KeyError(f"no service named {name!r}")
+    return spec
+
+
+def check_params(spec: ServiceSpec) -> None:
+    """Build the behaviour as its runner would (configuration only, no I/O): ValueError if it
+    refuses these parameters."""
+    from services.behaviours.runner import RunnerOptions, build, parse_value
+
+    args = spec.args
+    seed = int(args[args.index("--seed") + 1]) if "--seed" in args else None
+    params = {k: parse_value(v) for k, v in spec_params(spec).items()}
+    options = RunnerOptions(
+        impl=spec.impl,
+        name=args[args.index("--name") + 1],
+        robot=spec.robot,
+        priority=spec.priority,
+        params=params,
+        seed=seed,
+    )
+    try:
+        build(options)
+    except Exception as exc:
+        raise ValueError(clip(f"{spec.impl}: bad parameters: {exc}")) from None
+
+
+def registered() -> list[str]:
+    from services.behaviours.base import registered
+
+    return list(registered())
+
+
+def check_registered(impl: str) -> None:
+    names = registered()
+    if impl not in names:
+        raise ValueError(f"{impl!r} is not a registered behaviour; registered: {', '.join(names)}")
+
+
+def default_priority(impl: str) -> int:
+    from services.behaviours.base import load_behaviour
+
+    return int(load_behaviour(impl).priority)
+
+
+def mapper_has_store() -> bool:
+    """Whether ``brooks mapper`` takes ``--store`` yet (engineer C's flag; until it lands the
+    supervisor must not pass it, or every mapper would exit 2)."""
+    global _HAS_STORE
+    if _HAS_STORE is None:
+        import inspect
+
+        from services.mapper import service
+
+        _HAS_STORE = '"--store"' in inspect.getsource(service)
+    return _HAS_STORE
+
+
+_HAS_STORE: bool | None = None

@@ -10,8 +10,8 @@ import threading
 from pathlib import Path
 
 from brooks import bus
-from brooks.keys import check_namespace
-from brooks.logs import setup_logging
+from brooks.keys import DEFAULT_NAMESPACE, check_namespace
+from brooks.logs import clip, setup_logging
 from brooks.mapfile import MapError, load_map
 from services.supervisor.ready import resume_when_ready
 from services.supervisor.supervisor import Supervisor
@@ -33,9 +33,16 @@ def main(
     if connect:
         client = bus.BusConfig(connect=connect, namespace=namespace)
     else:
-        router = bus.open_session(bus.router_bus(port, namespace))
+        try:
+            router = bus.open_session(bus.router_bus(port, namespace))
+        except Exception as exc:  # zenoh.ZError: the port is taken (or not ours to bind)
+            print(busy_port_message(port, exc), file=sys.stderr, flush=True)
+            return 1
         client = bus.client_bus(port, namespace)
         log.info("embedded Zenoh router on tcp/127.0.0.1:%d", port)
+    hint = later_commands_hint(client, None if connect else port)
+    if hint:
+        print(hint, flush=True)
     table = build_table(opts)
     sup = Supervisor(client, table, log_dir)
     if stop is not None:
@@ -63,6 +70,36 @@ def main(
             router.close()
     log.info("all services stopped")
     return 0
+
+
+def busy_port_message(port: int, exc: Exception) -> str:
+    """One line for a router that could not listen on ``port``: which port, and the flag."""
+    if "in use" in str(exc):
+        why = "is already in use (another `brooks up`, or zenohd?)"
+    else:
+        why = f"cannot be listened on ({clip(exc, 120)})"
+    return f"brooks up: port {port} on 127.0.0.1 {why}; choose another with --port PORT"
+
+
+def later_commands_hint(client: bus.BusConfig, port: int | None) -> str:
+    """The flags every later ``brooks ps|kill|start|...`` needs to reach this stack ("" when
+    the defaults do). ``port``: the embedded router's, None when joining ``client.connect``."""
+    need, short = [], []
+    if port is None:
+        need = [f"--connect {e}" for e in client.connect]
+        short = list(need)
+    elif port != bus.DEFAULT_PORT:
+        need = [f"--connect tcp/127.0.0.1:{port} (or --port {port})"]
+        short = [f"--port {port}"]
+    if client.namespace != DEFAULT_NAMESPACE:
+        need.append(f"--namespace {client.namespace}")
+        short.append(f"--namespace {client.namespace}")
+    if not need:
+        return ""
+    return (
+        f"Other brooks commands need {' '.join(need)} to reach this stack, "
+        f"e.g. brooks ps {' '.join(short)}"
+    )
 
 
 def add_stack_args(parser: argparse.ArgumentParser) -> None:
@@ -149,6 +186,8 @@ def cli(argv: list[str]) -> int:
         check_namespace(args.namespace)
     except ValueError as exc:
         parser.error(str(exc))
+    if not 0 < args.port < 65536:
+        parser.error(f"--port {args.port}: expected 1-65535")
     opts = options_from_args(args, parser, viewer=not args.no_viewer, viewer_port=args.viewer_port)
     setup_logging(args.log_level)
     stop = threading.Event()
