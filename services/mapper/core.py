@@ -1,5 +1,19 @@
 """The mapper's logic without transport: odometry and sonar in, pose, point batches and lines out.
 
+What it believes (docs/mapper.md, "What the mapper refuses"):
+- Run epochs: one ``TickGate`` judges odometry and sonar together (both come from the same
+  simulator step with the same epoch and tick). ``NEW`` (a reset or a simulator restart) ends
+  the run: dead reckoning restarts at the start pose with the new run's first odometry (the map,
+  in the world frame, is kept); ``OLD`` and ``AHEAD`` messages are refused. An odometry tick at
+  or below the newest of its run is a duplicate or stale and refused too.
+- Physics: an odometry increment beyond what ``max_vel`` allows over its tick gap
+  (``guard.WheelLimit``) is refused, never integrated. ``RESYNC`` consecutive refused messages
+  that agree with one another (a real encoder jump) re-anchor the encoders; the pose is kept.
+- The world: map points and the grid stay within ``guard.Extent`` of ``WorldInfo``.
+- Memory: sweeps waiting for their odometry are capped (``MAX_WAITING``).
+Every refusal goes to ``reject(msg, reason)`` (the service passes ``Inbox.reject``) and is
+counted in ``refused`` by kind.
+
 Odom and sonar arrive on separate subscriptions, so they are paired by tick: a sweep waits for
 the odometry of its own tick (at most ``PAIR_WINDOW`` ticks, then it is counted and dropped).
 """
@@ -9,12 +23,17 @@ from __future__ import annotations
 import logging
 import math
 import threading
+from collections import Counter, OrderedDict
 from dataclasses import dataclass
 
+import numpy as np
+
 from brooks.messages import MapLines, MapPoints, MapSnapshot, Odom, Pose, RobotInfo, Sonar
+from brooks.ticks import AHEAD_, FRESH, NEW, OK, OLD, TickGate
 from services.mapper.deadreckon import DeadReckoner
 from services.mapper.grid import GridPoints, OccupancyGrid
-from services.mapper.points import PointBatcher
+from services.mapper.guard import Extent, WheelLimit
+from services.mapper.points import PointBatcher, echo_points
 from services.mapper.ransac import LineMap
 
 log = logging.getLogger("brooks.mapper")
@@ -23,6 +42,16 @@ PAIR_WINDOW = 1000
 """Ticks a sonar sweep (or a pose) is kept waiting for its partner. Odometry and sonar arrive on
 separate subscriber threads, and on a loaded machine one can lag the other by over 100 ms, which
 in a fast lock-step run is more than 50 ticks; 1000 poses cost a few tens of kB."""
+
+MAX_WAITING = 1000
+"""Sweeps kept waiting for odometry at most (the oldest goes first): 16 ranges each, < 1 MB."""
+
+STASH = 4
+"""Runs whose dead reckoning is kept after they end, in case their epoch comes back."""
+
+RESYNC = 3
+"""Consecutive implausible odometry messages, each plausible after the one before, that make the
+mapper accept the encoders' new reading as a fresh base (the pose does not move)."""
 
 
 @dataclass
@@ -40,11 +69,25 @@ class MapperOptions:
 
 
 class Mapper:
-    """Feed it ``on_odom`` / ``on_sonar``; it returns the messages to publish."""
+    """Feed it ``on_odom`` / ``on_sonar``; it returns the messages to publish.
 
-    def __init__(self, info: RobotInfo, options: MapperOptions):
+    ``world`` (a ``WorldInfo``) bounds the map; ``dt`` (s) is the control period the wheel limit
+    is computed for; ``reject(msg, reason)`` is told about every refused message."""
+
+    def __init__(
+        self,
+        info: RobotInfo,
+        options: MapperOptions,
+        world=None,
+        dt: float | None = None,
+        reject=None,
+        gate: TickGate | None = None,
+    ):
         self.info, self.opt = info, options
         self.dr = DeadReckoner.from_info(info, options.midpoint)
+        self.wheels = WheelLimit(info, dt or (world.dt if world is not None else 0.1))
+        start = (info.start_x, info.start_y)
+        self.extent = None if world is None else Extent.of_world(world, start, info.max_range)
         self.batcher = PointBatcher(
             info.sonar_x,
             info.sonar_y,
@@ -56,38 +99,51 @@ class Mapper:
         )
         self.gridpts = None
         if options.grid:
+            bounds = None if self.extent is None else self.extent.bounds
+            grid = OccupancyGrid(res=options.grid_res, cone=options.grid_cone, bounds=bounds)
             self.gridpts = GridPoints(
-                info.sonar_x,
-                info.sonar_y,
-                info.sonar_heading,
-                self.batcher.max_range,
-                OccupancyGrid(res=options.grid_res, cone=options.grid_cone),
+                info.sonar_x, info.sonar_y, info.sonar_heading, self.batcher.max_range, grid
             )
         self.lines = LineMap(seed=options.seed)
         self.lock = threading.Lock()  # the snapshot queryable reads from Zenoh's thread
+        self.gate = gate or TickGate()
+        self._reject = reject
+        self.refused: Counter = Counter()  # refused messages by kind (a fixed set of words)
         self.seq = 0  # next batch number
-        self.tick = -1  # newest odometry tick
+        self.epoch = 0  # the run the newest odometry came from
+        self.tick = -1  # newest odometry tick of this run (-1: dead reckoning not started)
+        self.t = 0.0  # s, its time
         self.mapped = -1  # newest sweep whose points are in the map (what snapshots report)
         self.unpaired = 0  # sweeps dropped for want of odometry
-        self.resets = 0
-        self._sweeps = 0  # sonar sweeps seen (grid path; the batcher counts its own)
+        self.outside = 0  # points dropped for lying outside the world's extent
+        self.resets = 0  # runs ended by a new epoch
+        self.resyncs = 0  # encoder re-anchorings
+        self.reloaded = 0  # points read back from the store
+        self._sweeps = 0  # sonar sweeps seen
         self._poses: dict[int, tuple[float, float, float]] = {}
         self._sonar: dict[int, Sonar] = {}
+        self._swept: dict[int, None] = {}  # ticks whose sweep is mapped (ordered, recent)
+        self._stash: OrderedDict = OrderedDict()  # epoch -> (tick, x, y, theta, encoders)
+        self._suspect = None  # (tick, left, right, count): implausible odometry that agrees
         self._lines_dirty = False
         self._lines_tick = -(10**9)
 
+    # --- input -------------------------------------------------------------------------------
     def on_odom(self, odom: Odom) -> list:
         """Dead-reckon; returns ``[Pose, *MapPoints]`` (points if a sweep was waiting)."""
-        if self.tick >= 0 and odom.tick == self.tick:
-            return []  # a duplicate
-        if self.tick < 0 or odom.tick < self.tick:
-            self._restart(odom)
-        else:
-            self.dr.update(odom.left_ticks, odom.right_ticks)
-        self.tick = odom.tick
+        if not self._admit(odom, "odom"):
+            return []
+        if self.tick < 0:
+            self._start(odom)
+        elif odom.tick <= self.tick:
+            kind = "duplicate" if odom.tick == self.tick else "stale"
+            return self._refuse(odom, kind, f"odometry tick {odom.tick}, newest {self.tick}")
+        elif not self._step(odom):
+            return []
+        self.epoch, self.tick, self.t = odom.epoch, odom.tick, odom.t
         x, y, th = pose = self.dr.pose
         self._poses[odom.tick] = pose
-        out: list = [Pose(self.opt.robot, odom.tick, odom.t, x, y, th)]
+        out: list = [Pose(self.opt.robot, odom.tick, odom.t, x, y, th, epoch=odom.epoch)]
         sweep = self._sonar.pop(odom.tick, None)
         if sweep is not None:
             out += self._points(sweep, pose)
@@ -96,85 +152,224 @@ class Mapper:
 
     def on_sonar(self, sonar: Sonar) -> list:
         """Map one sweep; returns the finished MapPoints batches."""
-        pose = self._poses.get(sonar.tick)
-        if pose is None:
-            self._sonar[sonar.tick] = sonar
-            self._expire()
+        if len(sonar.ranges) != len(self.info.sonar_x):
+            why = f"{len(sonar.ranges)} ranges for {len(self.info.sonar_x)} transducers"
+            return self._refuse(sonar, "shape", why)
+        if not self._admit(sonar, "sonar"):
             return []
-        return self._points(sonar, pose)
+        if sonar.tick in self._swept or sonar.tick in self._sonar:
+            return self._refuse(sonar, "duplicate", f"sonar tick {sonar.tick} seen already")
+        pose = self._poses.get(sonar.tick)
+        if pose is not None:
+            return self._points(sonar, pose)
+        if 0 <= self.tick and sonar.tick <= self.tick:  # its odometry was refused or lost
+            self._unpaired(sonar.tick)
+            return []
+        self._sonar[sonar.tick] = sonar
+        self._expire()
+        return []
 
-    def lines_due(self, tick: int, t: float) -> MapLines | None:
-        """All lines, if they changed and ``line_every`` ticks have passed since the last ones."""
+    def _admit(self, msg, stream: str) -> bool:
+        """The robot and the epoch/tick rule; ``NEW`` ends the current run."""
+        if msg.robot != self.opt.robot:
+            self._refuse(msg, "robot", f"{stream} for robot {msg.robot!r}")
+            return False
+        verdict = self.gate.admit(msg.epoch, msg.tick)
+        if verdict == OK and self._legacy_reset(msg):
+            verdict = NEW
+        if verdict in (OLD, AHEAD_):
+            why = (
+                f"{stream} epoch {msg.epoch} tick {msg.tick}: {verdict} "
+                f"(run {self.gate.epoch}, newest tick {self.gate.tick})"
+            )
+            self._refuse(msg, verdict, why)
+            return False
+        if verdict == NEW and (self.tick >= 0 or self._poses or self._sonar):
+            self._new_run(msg)
+        return True
+
+    def _legacy_reset(self, msg) -> bool:
+        """An unmarked simulator (epoch 0: before run epochs) resets by starting again at tick
+        0; an odometry tick of epoch 0 that far below the newest is taken as a new run."""
+        return (
+            msg.epoch == 0
+            and isinstance(msg, Odom)
+            and msg.tick <= FRESH
+            and self.tick > msg.tick + FRESH
+        )
+
+    def _refuse(self, msg, kind: str, why: str) -> list:
+        self.refused[kind] += 1
+        if self._reject is not None:
+            self._reject(msg, why)
+        return []
+
+    # --- runs and dead reckoning ---------------------------------------------------------------
+    def _new_run(self, msg) -> None:
+        """A reset or a simulator restart: forget the run's pairing state, keep the map."""
+        self.resets += 1
+        if self.tick >= 0:  # kept in case the run comes back (a forged epoch came between)
+            d = self.dr
+            self._stash[self.epoch] = (self.tick, d.x, d.y, d.theta, d._last)
+            self._stash.move_to_end(self.epoch)
+            while len(self._stash) > STASH:
+                self._stash.popitem(last=False)
+        log.warning(
+            "new run (epoch %d at tick %d, was epoch %d at tick %d): dead reckoning restarts",
+            msg.epoch,
+            msg.tick,
+            self.epoch,
+            self.tick,
+        )
+        self.tick, self._suspect = -1, None
+        self._poses.clear()
+        self._sonar.clear()
+        self._swept.clear()
+        self._lines_tick = -(10**9)
+        with self.lock:
+            self.mapped = -1
+
+    def _start(self, odom: Odom) -> None:
+        """The run's first odometry: resume the run before if it is the same one (a forged
+        epoch came between), else the start pose at a run's start, else (joined a running
+        simulation) the odometry's own pose."""
+        s, i = self._stash.pop(odom.epoch, None), self.info
+        if s is not None and odom.tick > s[0]:
+            d_left, d_right = odom.left_ticks - s[4][0], odom.right_ticks - s[4][1]
+            if self.wheels.plausible(d_left, d_right, odom.tick - s[0]):
+                log.warning("epoch %d back at tick %d: resumed", odom.epoch, odom.tick)
+                self.dr.reset(s[1], s[2], s[3], *s[4])
+                self.dr.update(odom.left_ticks, odom.right_ticks)
+                return
+        pose = (odom.x, odom.y, odom.theta)
+        if (
+            odom.tick <= FRESH
+            or not all(map(math.isfinite, pose))
+            or (self.extent is not None and pose[:2] not in self.extent)
+        ):
+            pose = (i.start_x, i.start_y, i.start_theta)
+            if odom.tick > FRESH:
+                log.warning("joined at tick %d with an odd odometry pose: start pose", odom.tick)
+        else:
+            log.warning("joined at tick %d: dead reckoning from the odometry pose", odom.tick)
+        self.dr.reset(*pose, odom.left_ticks, odom.right_ticks)
+
+    def _step(self, odom: Odom) -> bool:
+        """Integrate a plausible increment; refuse (or, after ``RESYNC``, re-anchor) another."""
+        last = self.dr._last
+        d_left, d_right = odom.left_ticks - last[0], odom.right_ticks - last[1]
+        if self.wheels.plausible(d_left, d_right, odom.tick - self.tick):
+            self._suspect = None
+            self.dr.update(odom.left_ticks, odom.right_ticks)
+            return True
+        s, count = self._suspect, 1
+        if s is not None and odom.tick > s[0]:
+            agrees = self.wheels.plausible(
+                odom.left_ticks - s[1], odom.right_ticks - s[2], odom.tick - s[0]
+            )
+            count = s[3] + 1 if agrees else 1
+        if count >= RESYNC:
+            self.resyncs += 1
+            self._suspect = None
+            log.warning("odometry jumped and stayed: encoders re-anchored at tick %d", odom.tick)
+            self.dr.reset(*self.dr.pose, odom.left_ticks, odom.right_ticks)
+            return True
+        self._suspect = (odom.tick, odom.left_ticks, odom.right_ticks, count)
+        limit = self.wheels.metres(odom.tick - self.tick)
+        self._refuse(
+            odom,
+            "implausible",
+            f"wheel jump of {d_left}/{d_right} ticks over {odom.tick - self.tick} ticks "
+            f"(limit {limit:.3f} m)",
+        )
+        return False
+
+    # --- output ------------------------------------------------------------------------------
+    def lines_due(self, tick: int | None = None, t: float | None = None) -> MapLines | None:
+        """All lines, if they changed and ``line_every`` ticks have passed since the last ones
+        (``tick`` and ``t`` default to the newest odometry's: never a message's own claim)."""
+        tick = self.tick if tick is None else tick
+        t = self.t if t is None else t
         if not self._lines_dirty or tick - self._lines_tick < self.opt.line_every:
             return None
         self._lines_dirty, self._lines_tick = False, tick
         with self.lock:
             flat = self.lines.segments().ravel().tolist()
-        return MapLines(self.opt.robot, tick, t, flat)
+        return MapLines(self.opt.robot, max(tick, 0), t, flat, epoch=self.epoch)
 
     def snapshot(self) -> MapSnapshot:
         """Every point and line so far."""
         with self.lock:
             xy = self.lines.xy.ravel().tolist()
             flat = self.lines.segments().ravel().tolist()
-            return MapSnapshot(self.opt.robot, max(self.mapped, 0), self.seq - 1, xy, flat)
+            seq = self.seq - 1
+            return MapSnapshot(self.opt.robot, max(self.mapped, 0), seq, xy, flat, self.epoch)
 
-    def _restart(self, odom: Odom) -> None:
-        """First odometry, or the tick went backwards (a simulator reset)."""
-        if self.tick >= 0:
-            self.resets += 1
-            log.warning(
-                "odometry tick went back from %d to %d: restarting dead reckoning at the "
-                "start pose",
-                self.tick,
-                odom.tick,
-            )
-            self._poses.clear()
-            self._sonar.clear()
-            with self.lock:
-                self.mapped = -1
-        if odom.tick == 0 or self.tick >= 0:
-            i = self.info
-            self.dr.reset(i.start_x, i.start_y, i.start_theta, odom.left_ticks, odom.right_ticks)
-        else:  # joined a running simulation: all we can do is start from its odometry
-            log.warning(
-                "joined at tick %d: starting dead reckoning from the odometry pose", odom.tick
-            )
-            self.dr.reset(odom.x, odom.y, odom.theta, odom.left_ticks, odom.right_ticks)
+    def preload(self, batches: list[MapPoints]) -> int:
+        """Put stored batches back into the map (lines rebuilt from their points); later batches
+        are numbered after them. Returns the points kept (those outside the world are not)."""
+        if not batches:
+            return 0
+        xy = np.array([v for b in batches for v in b.xy], dtype=float).reshape(-1, 2)
+        keep = self._inside(xy)
+        with self.lock:
+            self.lines.add(xy[keep], extract=True)
+            self.seq = max(self.seq, max(b.seq for b in batches) + 1)
+            self._lines_dirty = True
+        self.reloaded = int(keep.sum())
+        return self.reloaded
+
+    def _inside(self, xy: np.ndarray) -> np.ndarray:
+        if self.extent is None:
+            return np.isfinite(xy).all(axis=1)
+        keep = self.extent.contains(xy)
+        self.outside += int((~keep).sum())
+        return keep
 
     def _points(self, sonar: Sonar, pose) -> list[MapPoints]:
         try:
             return self._map_sweep(sonar, pose)
         finally:
+            self._swept[sonar.tick] = None
             with self.lock:
                 self.mapped = max(self.mapped, sonar.tick)
 
     def _map_sweep(self, sonar: Sonar, pose) -> list[MapPoints]:
-        out = []
+        self._sweeps += 1
+        if (self._sweeps - 1) % self.opt.every:
+            return []
         if self.gridpts is None:
-            batches = self.batcher.add(pose, sonar.ranges)
+            i = self.info
+            world, idx = echo_points(
+                pose, i.sonar_x, i.sonar_y, i.sonar_heading, sonar.ranges, self.batcher.max_range
+            )
         else:
-            self._sweeps += 1
-            if (self._sweeps - 1) % self.opt.every:
-                return []
             world, idx = self.gridpts.add(pose, sonar.ranges)
-            batches = self.batcher.push(world, idx)
+        keep = self._inside(world)
+        batches = self.batcher.push(world[keep], idx[keep])
+        out = []
         for flat in batches:
-            out.append(MapPoints(self.opt.robot, sonar.tick, sonar.t, self.seq, flat))
+            out.append(MapPoints(self.opt.robot, sonar.tick, sonar.t, self.seq, flat, sonar.epoch))
             self.seq += 1
         if batches:  # one line update per sweep: the per-call cost dominates small batches
             with self.lock:
                 self._lines_dirty |= self.lines.add([v for flat in batches for v in flat])
         return out
 
+    def _unpaired(self, tick: int) -> None:
+        self.unpaired += 1
+        if self.unpaired <= 10 or self.unpaired % 100 == 0:
+            log.warning("dropped sonar tick %d: no odometry for it (#%d)", tick, self.unpaired)
+
     def _expire(self) -> None:
         old = self.tick - PAIR_WINDOW
         for tick in [k for k in self._sonar if k < old]:
             del self._sonar[tick]
-            self.unpaired += 1
-            if self.unpaired <= 10 or self.unpaired % 100 == 0:
-                log.warning(
-                    "dropped sonar tick %d: no odometry for it (%d so far)", tick, self.unpaired
-                )
-        for tick in [k for k in self._poses if k < old]:
-            del self._poses[tick]
+            self._unpaired(tick)
+        while len(self._sonar) > MAX_WAITING:
+            tick = min(self._sonar)
+            del self._sonar[tick]
+            self._unpaired(tick)
+        for d in (self._poses, self._swept):  # both filled in rising tick order
+            while d and (next(iter(d)) < old or len(d) > PAIR_WINDOW + 1):
+                del d[next(iter(d))]

@@ -13,8 +13,11 @@ A beam is sampled in polar coordinates about a cell apart (a fixed template in t
 nearest first, so a beam of range D is a prefix of it); each free sample stands for its share of
 a cell's area, so a cell gets about ``l_free * w`` per beam wherever it is. All samples of a sweep
 are summed with one ``np.bincount`` into the sweep's window, and only that window is clamped.
-The grid grows when a beam leaves it. ``refine`` puts an echo on the point of its arc the grid
-believes most, which is where a map point belongs. Distances are m, angles rad, log-odds in nats.
+The grid grows when a beam leaves it, but never beyond ``bounds`` (the world's extent, set by
+the mapper from WorldInfo) nor past ``max_cells`` cells: samples outside are dropped, so odd
+odometry or a forged message cannot grow it without limit. ``refine`` puts an echo on the point
+of its arc the grid believes most, which is where a map point belongs. Distances are m, angles
+rad, log-odds in nats.
 """
 
 from __future__ import annotations
@@ -28,6 +31,10 @@ def clean_ranges(ranges, max_range: float) -> np.ndarray:
     """Ranges (T,) m as floats: NaN or infinite reads as no echo, negative as 0."""
     d = np.asarray(ranges, dtype=float).ravel()
     return np.clip(np.where(np.isfinite(d), d, max_range), 0.0, None)
+
+
+MAX_CELLS = 16_000_000
+"""Cells the grid may hold (64 MB of float32): 200 m x 200 m at 0.05 m. Beyond, it stops growing."""
 
 
 class OccupancyGrid:
@@ -44,6 +51,8 @@ class OccupancyGrid:
         clamp: float = 5.0,
         margin: float = 6.0,
         step: float = 1.0,
+        bounds: tuple[tuple[float, float], tuple[float, float]] | None = None,
+        max_cells: int = MAX_CELLS,
     ):
         if res <= 0 or cone <= 0 or cone >= math.pi:
             raise ValueError("grid: res > 0 and 0 < cone < pi")
@@ -54,6 +63,9 @@ class OccupancyGrid:
         self.logodds = np.zeros((0, 0), dtype=np.float32)  # [iy, ix]
         self.x0 = self.y0 = 0.0  # m, corner of cell (0, 0)
         self.beams = 0
+        self.bounds = bounds  # ((x_lo, y_lo), (x_hi, y_hi)) m, or None: unbounded
+        self.max_cells = max_cells
+        self.refused = 0  # times the grid would have grown past ``max_cells``
         self._tpl = None
 
     @property
@@ -70,7 +82,14 @@ class OccupancyGrid:
         echo = d < max_range
         reach = np.where(echo, d + self.band, min(self.noecho_free, max_range))
         lo, hi = self._boxes(o, h, reach)
-        self._cover(lo.min(axis=0), hi.max(axis=0))
+        self._cover(*self._clip(lo.min(axis=0), hi.max(axis=0)))
+        ny, nx = self.shape
+        if not nx:
+            return
+        # the sweep's window stays inside the grid; samples beyond it are dropped below
+        top = (self.x0 + (nx - 0.5) * self.res, self.y0 + (ny - 0.5) * self.res)
+        lo = np.clip(lo, (self.x0, self.y0), top)
+        hi = np.clip(hi, (self.x0, self.y0), top)
         i0 = np.floor((lo - (self.x0, self.y0)) / self.res).astype(int)
         i1 = np.floor((hi - (self.x0, self.y0)) / self.res).astype(int)
         b0 = i0.min(axis=0)  # the window that holds every beam of the sweep
@@ -174,8 +193,16 @@ class OccupancyGrid:
         hi = np.column_stack((xs.max(axis=1), ys.max(axis=1))) + pad
         return lo, hi
 
+    def _clip(self, lo, hi):
+        """[lo, hi] cut to ``bounds`` (unchanged without bounds)."""
+        if self.bounds is None:
+            return lo, hi
+        blo, bhi = self.bounds
+        return np.clip(lo, blo, bhi), np.clip(hi, blo, bhi)
+
     def _cover(self, lo, hi) -> None:
-        """Grow the grid (by ``margin`` m beyond the need) so that it holds [lo, hi]."""
+        """Grow the grid (by ``margin`` m beyond the need, within ``bounds``) so that it holds
+        [lo, hi]; a growth past ``max_cells`` is refused (counted in ``refused``)."""
         ny, nx = self.shape
         x1, y1 = self.x0 + nx * self.res, self.y0 + ny * self.res
         if nx and lo[0] >= self.x0 and lo[1] >= self.y0 and hi[0] < x1 and hi[1] < y1:
@@ -186,12 +213,18 @@ class OccupancyGrid:
             nhi = (max(hi[0] + m, x1), max(hi[1] + m, y1))
         else:
             nlo, nhi = (lo[0] - m, lo[1] - m), (hi[0] + m, hi[1] + m)
+        nlo, nhi = self._clip(np.asarray(nlo), np.asarray(nhi))
+        nlo = (min(nlo[0], self.x0), min(nlo[1], self.y0)) if nx else nlo
+        nhi = (max(nhi[0], x1), max(nhi[1], y1)) if nx else nhi
         sx = int(round((self.x0 - nlo[0]) / res)) if nx else 0
         sy = int(round((self.y0 - nlo[1]) / res)) if nx else 0
         x0 = self.x0 - sx * res if nx else nlo[0]
         y0 = self.y0 - sy * res if nx else nlo[1]
         nnx = int(math.ceil((nhi[0] - x0) / res)) + 1
         nny = int(math.ceil((nhi[1] - y0) / res)) + 1
+        if nnx * nny > self.max_cells:
+            self.refused += 1
+            return
         grown = np.zeros((nny, nnx), dtype=np.float32)
         grown[sy : sy + ny, sx : sx + nx] = self.logodds
         self.logodds, self.x0, self.y0 = grown, x0, y0

@@ -1,10 +1,12 @@
 """The mapper service: ``brooks mapper [--robot r0] [--batch 5] [--every 2] [--max-range 5.0]
-[--line-every 10] [--no-grid] [--grid-res 0.05] [--grid-cone 30]``.
+[--line-every 10] [--no-grid] [--grid-res 0.05] [--grid-cone 30] [--store PATH]``.
 
 Passive: it listens to ``odom`` and ``sonar``, publishes the dead-reckoned ``map/pose`` every tick,
 ``map/points`` per batch and ``map/lines`` when they change (at most every ``--line-every``
 ticks), and serves ``map/snapshot``. It holds ``<ns>/alive/mapper.<robot>`` but no controller
-token, so the simulator never waits for it.
+token, so the simulator never waits for it. With ``--store`` every batch is appended to a file
+(services/mapper/store.py) before it is published, and the file is read back at start, so a
+restarted mapper serves the map it had. The token is declared once that reload is done.
 """
 
 from __future__ import annotations
@@ -18,22 +20,45 @@ import threading
 from brooks import bus as zbus
 from brooks.keys import check_chunk
 from brooks.logs import setup_logging
-from brooks.messages import MapLines, MapPoints, Odom, Pose, Sonar
+from brooks.messages import MapLines, MapPoints, Odom, Pose, Sonar, WorldInfo
 from services.mapper.core import Mapper, MapperOptions
+from services.mapper.store import MapStore
 
 log = logging.getLogger("brooks.mapper")
 
 
-def main(bus: zbus.BusConfig, options: MapperOptions, stop: threading.Event | None = None) -> int:
-    """Map one robot until ``stop`` is set."""
+def main(
+    bus: zbus.BusConfig,
+    options: MapperOptions,
+    stop: threading.Event | None = None,
+    store_path: str | None = None,
+) -> int:
+    """Map one robot until ``stop`` is set; with ``store_path``, durably (module doc)."""
     stop = stop or threading.Event()
     robot, keys = options.robot, bus.keys
     inbox = zbus.Inbox((Odom, Sonar), name=f"mapper.{robot}")
+    key_of = {Odom: keys.odom(robot), Sonar: keys.sonar(robot)}
     with zbus.open_session(bus) as session:
         subs, info = zbus.join_robot(session, keys, robot, inbox, stop)
-        if info is None:
+        world = zbus.fetch_until(session, keys.world(), WorldInfo, stop) if info else None
+        if world is None:
             return 0
-        mapper = Mapper(info, options)
+        mapper = Mapper(
+            info, options, world, reject=lambda msg, why: inbox.reject(key_of[type(msg)], why)
+        )
+        store = None
+        if store_path is not None:
+            store = MapStore(store_path, robot)
+            found = store.open()
+            kept = mapper.preload(found.batches)
+            log.info(
+                "map store %s: reloaded %d batches, %d points (%d outside the world dropped)%s",
+                store_path,
+                len(found.batches),
+                kept,
+                mapper.outside,
+                f"; set aside: {found.bad}" if found.bad else "",
+            )
         pubs = {
             Pose: zbus.publisher(session, keys.map_pose(robot)),
             MapPoints: zbus.publisher(session, keys.map_points(robot)),
@@ -55,7 +80,7 @@ def main(bus: zbus.BusConfig, options: MapperOptions, stop: threading.Event | No
             msg = item[1]
             try:
                 out = mapper.on_odom(msg) if isinstance(msg, Odom) else mapper.on_sonar(msg)
-                lines = mapper.lines_due(msg.tick, msg.t)
+                lines = mapper.lines_due()
                 if lines is not None:
                     out.append(lines)
             except Exception:  # a mapping bug costs one message, not the service
@@ -64,21 +89,32 @@ def main(bus: zbus.BusConfig, options: MapperOptions, stop: threading.Event | No
                     log.exception("mapper: update failed (#%d)", failures)
                 continue
             for m in out:
+                if store is not None and isinstance(m, MapPoints):
+                    store.append(m)  # on disk before anyone has seen it
                 zbus.put(pubs[type(m)], m)
         grid = mapper.gridpts
         log.info(
-            "mapper stopping: %d points, %d lines, %d batches, %d unpaired sweeps, "
-            "%d rejected messages, %s",
+            "mapper stopping: %d points (%d reloaded), %d lines, %d batches, %d unpaired sweeps, "
+            "%d rejected messages (%s), %d points outside the world, %d runs, %d encoder "
+            "re-anchorings, %s%s",
             len(mapper.lines.xy),
+            mapper.reloaded,
             len(mapper.lines.lines),
             mapper.seq,
             mapper.unpaired,
             inbox.rejected,
+            ", ".join(f"{k} {v}" for k, v in sorted(mapper.refused.items())) or "-",
+            mapper.outside,
+            mapper.gate.epochs,
+            mapper.resyncs,
             "no grid"
             if grid is None
             else f"grid {grid.grid.shape[1]}x{grid.grid.shape[0]} cells, "
             f"{grid.accepted} echoes confirmed, {grid.rejected} rejected",
+            "" if store is None else f", {store.written} batches stored",
         )
+        if store is not None:
+            store.close()
         token.undeclare()
         queryable.undeclare()
         for sub in subs:
@@ -137,6 +173,12 @@ def cli(argv: list[str]) -> int:
         default=30.0,
         help="degrees, beam width of the grid's sonar model (default 30)",
     )
+    parser.add_argument(
+        "--store",
+        metavar="PATH",
+        help="append every point batch to this file and reload it at start (a restart keeps "
+        "the map; delete the file for a new map)",
+    )
     parser.add_argument("--log-level", default="INFO")
     zbus.add_bus_args(parser)
     args = parser.parse_args(argv)
@@ -163,4 +205,4 @@ def cli(argv: list[str]) -> int:
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     signal.signal(signal.SIGINT, lambda *_: stop.set())
-    return main(bus, options, stop)
+    return main(bus, options, stop, args.store)
