@@ -226,7 +226,7 @@ def new_behaviour_spec(name: str, robots: list[str]) -> ServiceSpec:
     if not dot or name in known:
         impl, robot = name, "r0"
     elif robot == "r0":
-        raise KeyError(f"no service named {name!r} (robot r0's services have no suffix)")
+        raise KeyError(f"no service named {name!r} (services of robot r0 have no suffix: {impl!r})")
     if robot not in robots:
         raise KeyError(clip(f"no robot {robot!r} in this stack (robots: {', '.join(robots)})"))
     check_registered(impl)

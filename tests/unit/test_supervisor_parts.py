@@ -129,3 +129,168 @@ def test_orbit_deg_counts_laps_round_the_centroid():
     line = [(0.01 * k, 0.002 * k) for k in range(100)]  # straight on: at most half a turn
     assert abs(orbit_deg(track(line))) <= 180.0 + 1e-6
     assert orbit_deg(track(line[:1])) is None
+
+
+# --- issue 9: a supervisor that never falls over a request (no bus needed: nothing is spawned) --
+
+
+def _supervisor(tmp_path, table=None, robots=1):
+    from brooks import bus
+    from brooks.procs import free_port
+    from services.supervisor.supervisor import Supervisor
+
+    table = table or build_table(StackOptions(robots=robots, viewer=False))
+    return Supervisor(bus.client_bus(free_port(), "tparts"), table, tmp_path / "logs")
+
+
+def _ask(sup, op, name="", impl=""):
+    from brooks.messages import SupervisorRequest
+
+    return sup.handle(SupervisorRequest(op=op, name=name, impl=impl))
+
+
+@pytest.mark.parametrize(
+    "op,name,impl,why",
+    [
+        ("start", "avoid." + "r" * 300, "", "too long"),
+        ("start", "avoid./../../../../outside", "", "letters, digits"),
+        ("kill", "../../etc/passwd", "", "letters, digits"),
+        ("start", "wander.r7", "", "no robot 'r7'"),
+        ("start", "wander.r0", "", "no suffix"),
+        ("start", "nosuch", "", "'nosuch' is not a registered behaviour"),
+        ("restart", "", "", "service name ''"),
+        ("swap", "follow", "rm -rf /", "letters, digits"),
+        ("swap", "follow", "x" * 4000, "too long"),
+        ("swap", "sim", "cruise", "not a behaviour"),
+        ("start", "follow", "setpoint", "expected KEY=VALUE"),
+        ("start", "follow", "__class__=1\n" * 20, "at most 16"),
+        ("x" * 4000, "", "", "unknown op"),
+    ],
+)
+def test_bad_requests_are_refused_not_raised(tmp_path, op, name, impl, why):
+    sup = _supervisor(tmp_path, robots=2)
+    before = dict(sup.slots)
+    reply = _ask(sup, op, name, impl)
+    assert not reply.ok and why in reply.message
+    assert len(reply.message) <= 200
+    assert reply.message.count("'") % 2 == 0, reply.message  # balanced quotes
+    assert sup.slots == before and all(s.child is None for s in sup.slots.values())
+    assert (
+        not (tmp_path / "outside.log").exists() and not (tmp_path.parent / "outside.log").exists()
+    )
+
+
+def test_start_refuses_parameters_the_behaviour_refuses(tmp_path):
+    sup = _supervisor(tmp_path)
+    sup.slots["follow"].state = "stopped"
+    reply = _ask(sup, "start", "follow", "no_such_knob=3")
+    assert not reply.ok and "follow: bad parameters" in reply.message
+    assert sup.slots["follow"].child is None
+    reply = _ask(sup, "start", "sim", "seed=3")
+    assert not reply.ok and "only behaviours take --param" in reply.message
+
+
+def test_swap_of_a_required_behaviour_is_refused(tmp_path, monkeypatch):
+    from services.behaviours.base import load_behaviour
+
+    monkeypatch.setattr(load_behaviour("avoid"), "required", True, raising=False)
+    table = build_table(StackOptions(viewer=False))
+    assert table[-1].args[-2:] == ("--require", "avoid")
+    sup = _supervisor(tmp_path, table)
+    reply = _ask(sup, "swap", "avoid", "cruise")
+    assert not reply.ok and "required" in reply.message and "stops" in reply.message
+    assert "avoid" in sup.slots and "cruise" not in sup.slots
+
+
+def test_require_lists_only_required_classes(monkeypatch):
+    from services.behaviours.base import load_behaviour
+    from services.supervisor.table import arbiter_required
+
+    for impl in ("avoid", "follow", "wander"):
+        monkeypatch.setattr(load_behaviour(impl), "required", impl == "follow", raising=False)
+    table = build_table(StackOptions(robots=2, viewer=False))
+    arbiters = [s for s in table if s.kind == "arbiter"]
+    assert [arbiter_required(a) for a in arbiters] == [["follow"], ["follow"]]
+    monkeypatch.setattr(load_behaviour("follow"), "required", False)
+    arbiters = [s for s in build_table(StackOptions(viewer=False)) if s.kind == "arbiter"]
+    assert "--require" not in arbiters[0].args  # none required: the flag is left out
+
+
+def test_params_round_trip_and_merge():
+    from services.supervisor.table import (
+        encode_params,
+        parse_params,
+        spec_params,
+        with_params,
+    )
+
+    text = encode_params(["setpoint=0.6", "side=left"])
+    assert parse_params(text) == {"setpoint": "0.6", "side": "left"}
+    spec = build_table(StackOptions(params={"follow": {"setpoint": "0.5", "gain": "2"}}))[3]
+    assert spec.name == "follow"
+    merged = with_params(spec, {"setpoint": "0.7"})
+    assert spec_params(merged) == {"gain": "2", "setpoint": "0.7"}
+    assert merged.args[: len(merged.args) - 4] == tuple(
+        a for a in spec.args if a != "--param" and "=" not in a
+    )
+    for bad in ("k=" + "v" * 201, "k=a\tb", "1x=2", "=3"):
+        with pytest.raises(ValueError):
+            parse_params(bad)
+
+
+def test_process_names_are_the_liveliness_tokens():
+    from services.supervisor.table import process_name
+
+    table = build_table(StackOptions(robots=2))
+    names = [process_name(s) for s in table]
+    assert names == [
+        "sim",
+        "mapper.r0",
+        "avoid.r0",
+        "follow.r0",
+        "wander.r0",
+        "arbiter.r0",
+        "mapper.r1",
+        "avoid.r1",
+        "follow.r1",
+        "wander.r1",
+        "arbiter.r1",
+        "viewer",
+    ]
+
+
+def test_proc_state_sees_a_stopped_process():
+    import signal
+    import subprocess
+    import time
+
+    from brooks.procs import proc_state
+
+    proc = subprocess.Popen(["sleep", "30"])
+    try:
+        time.sleep(0.1)
+        assert proc_state(proc.pid) in ("S", "R")
+        proc.send_signal(signal.SIGSTOP)
+        deadline = time.monotonic() + 5
+        while proc_state(proc.pid) != "T" and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert proc_state(proc.pid) == "T"
+        proc.send_signal(signal.SIGCONT)
+        while proc_state(proc.pid) == "T" and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert proc_state(proc.pid) in ("S", "R")
+    finally:
+        proc.kill()
+        proc.wait()
+    assert proc_state(proc.pid) == ""  # reaped: no such process
+
+
+def test_a_huge_table_is_cut_to_fit_the_reply_limit(tmp_path):
+    from brooks.codec import decode, encode
+    from brooks.messages import SupervisorReply
+
+    sup = _supervisor(tmp_path, robots=200)
+    reply = _ask(sup, "list")
+    assert reply.ok
+    decode(encode(reply), SupervisorReply)  # within the limit the client checks
+    assert len(reply.services) > 500
