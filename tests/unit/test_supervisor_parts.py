@@ -175,9 +175,8 @@ def test_bad_requests_are_refused_not_raised(tmp_path, op, name, impl, why):
     assert len(reply.message) <= 200
     assert reply.message.count("'") % 2 == 0, reply.message  # balanced quotes
     assert sup.slots == before and all(s.child is None for s in sup.slots.values())
-    assert (
-        not (tmp_path / "outside.log").exists() and not (tmp_path.parent / "outside.log").exists()
-    )
+    assert not list(tmp_path.rglob("*.log"))
+    assert not (tmp_path / "logs" / f"{name}.log").resolve().exists()  # nor outside the folder
 
 
 def test_start_refuses_parameters_the_behaviour_refuses(tmp_path):
