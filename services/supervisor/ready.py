@@ -122,14 +122,15 @@ class TokenWatch:
                 del self._present[old], self._since[old]
 
     def silent(self, name: str, started: float, now: float | None = None) -> bool:
-        """True if the process ``name`` (started at monotonic ``started``) is past its first
-        ``SILENT_GRACE_S`` and its token has been absent for over ``SILENT_AFTER_S``."""
+        """True if the token of process ``name`` (started at monotonic ``started``) has been
+        absent for over ``SILENT_AFTER_S`` counted from the end of its first ``SILENT_GRACE_S``
+        (a process that never declares it is silent 13 s after it started)."""
         now = time.monotonic() if now is None else now
         with self._lock:
             if self._present.get(name, False):
                 return False
-            absent_since = max(self._since.get(name, started), started)
-        return now - started > SILENT_GRACE_S and now - absent_since > SILENT_AFTER_S
+            absent_since = max(self._since.get(name, started), started + SILENT_GRACE_S)
+        return now - absent_since > SILENT_AFTER_S
 
     def undeclare(self) -> None:
         self._sub.undeclare()

@@ -35,7 +35,6 @@ from services.supervisor.table import (
     check_params,
     check_registered,
     default_priority,
-    mapper_has_store,
     new_behaviour_spec,
     parse_params,
     process_name,
@@ -90,7 +89,7 @@ class Supervisor:
     def _spawn(self, slot: Slot) -> None:
         name = check_name(slot.spec.name, "service name")
         args = [*slot.spec.args]
-        if slot.spec.kind == "mapper" and mapper_has_store():
+        if slot.spec.kind == "mapper":
             args += ["--store", str(self.store_path(slot.spec))]
         args += self.bus.to_args()
         slot.child = Child(name, args, self.log_dir / f"{name}.log")

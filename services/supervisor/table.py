@@ -274,19 +274,3 @@ def default_priority(impl: str) -> int:
     from services.behaviours.base import load_behaviour
 
     return int(load_behaviour(impl).priority)
-
-
-def mapper_has_store() -> bool:
-    """Whether ``brooks mapper`` takes ``--store`` yet (engineer C's flag; until it lands the
-    supervisor must not pass it, or every mapper would exit 2)."""
-    global _HAS_STORE
-    if _HAS_STORE is None:
-        import inspect
-
-        from services.mapper import service
-
-        _HAS_STORE = '"--store"' in inspect.getsource(service)
-    return _HAS_STORE
-
-
-_HAS_STORE: bool | None = None

@@ -10,14 +10,20 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import uuid
+from pathlib import Path
 
+import msgpack
 import pytest
 from conftest import wait_for
 
 from brooks import bus
-from brooks.messages import ArbiterStatus, Command, Truth
+from brooks.codec import decode, encode
+from brooks.messages import ArbiterStatus, Command, SupervisorReply, SupervisorRequest, Truth
 from brooks.procs import free_port
+from services.supervisor.supervisor import Supervisor
+from services.supervisor.table import ServiceSpec
 
 
 class Stack:
@@ -219,3 +225,120 @@ def test_bad_arguments_exit_2(tmp_path):
         )
         assert out.returncode == 2, (args, out.stderr)
         assert "error" in out.stderr
+
+
+# --- issue 9: a supervisor that never falls over a request --------------------------------------
+
+
+@pytest.fixture
+def small_stack(tmp_path):
+    """Simulator, wander and arbiter in real time: the cheapest stack a request can hit."""
+    s = Stack(tmp_path, "--mode", "realtime", "--behaviours", "wander", "--no-mapper")
+    wait_for(lambda: len(s.cmds.drain()) > 0, 90, what="commands flowing")
+    yield s
+    s.close()
+
+
+def raw_request(stack: Stack, payload: bytes) -> list[SupervisorReply]:
+    """Send raw bytes to <ns>/supervisor; every reply decoded as a SupervisorReply."""
+    out = []
+    for reply in stack.session.get(stack.keys.supervisor(), payload=payload, timeout=10):
+        assert reply.ok is not None, "the supervisor answered with a Zenoh error"
+        out.append(decode(reply.ok.payload.to_bytes(), SupervisorReply))
+    return out
+
+
+@pytest.mark.timeout(180)
+def test_hostile_requests_are_answered_and_change_nothing(small_stack, tmp_path):
+    stack = small_stack
+    before = stack.table()
+    assert set(before) == {"sim", "wander", "arbiter"}
+    hostile = [
+        encode(SupervisorRequest(op="start", name="avoid." + "r" * 300)),  # took the stack down
+        encode(SupervisorRequest(op="start", name="avoid./../../../../outside")),
+        encode(SupervisorRequest(op="start", name="wander.r7")),  # robot r7 does not exist
+        encode(SupervisorRequest(op="kill", name="wander/../sim")),
+        encode(SupervisorRequest(op="swap", name="wander", impl="a" * 4000)),
+        encode(SupervisorRequest(op="start", name="follow", impl="k=v\n" * 100)),
+        msgpack.packb({"type": "x" * 5000, "op": "list"}),  # the 5,000-character type tag
+        msgpack.packb({"type": "SupervisorRequest", "op": ["list"]}),
+        msgpack.packb({"type": "SupervisorRequest", "op": "list", "extra": 1}),
+        b"\xc1" * 64,
+        b"",
+        bytes(10_000),  # over the 4,096-byte request limit
+    ]
+    for payload in hostile:
+        replies = raw_request(stack, payload)
+        assert len(replies) == 1 and not replies[0].ok, (payload[:60], replies)
+        assert len(replies[0].message) <= 200
+    assert stack.proc.poll() is None, "the supervisor died"
+    after = stack.table()
+    assert set(after) == set(before) and all(r[4] == "running" for r in after.values())
+    assert [r[3] for r in after.values()] == [r[3] for r in before.values()]  # same pids
+    logs = tmp_path / "logs"
+    assert sorted(p.name for p in logs.iterdir()) == ["arbiter.log", "sim.log", "wander.log"]
+    assert not (logs / "avoid./../../../../outside.log").resolve().exists()
+    out = stack.ctl("start", "wander.r7", check=False)
+    assert out.returncode == 1 and "no robot 'r7'" in out.stderr
+
+
+@pytest.mark.timeout(180)
+def test_start_with_params_configures_the_behaviour(small_stack):
+    stack = small_stack
+    out = stack.ctl("start", "follow", "--param", "setpoint=0.6", "--param", "speed=0.2")
+    assert "follow started with setpoint=0.6 speed=0.2" in out.stdout
+    row = wait_for(lambda: stack.table().get("follow"), 30, what="follow in the table")
+    argv = Path(f"/proc/{row[3]}/cmdline").read_bytes().split(b"\0")
+    assert b"setpoint=0.6" in argv and b"speed=0.2" in argv
+    wait_for(
+        lambda: any(
+            "follow" in {b.name for b in m.behaviours if b.alive} for _, m in stack.status.drain()
+        ),
+        30,
+        what="follow live at the arbiter",
+    )
+    assert stack.table()["follow"][4] == "running"
+    # a parameter the class does not take is refused before anything is spawned
+    out = stack.ctl("start", "cruise", "--param", "no_such_knob=1", check=False)
+    assert out.returncode == 1 and "cruise: bad parameters" in out.stderr
+    assert "cruise" not in stack.table()
+    out = stack.ctl("start", "follow", "--param", "setpoint=0.7", check=False)
+    assert out.returncode == 1 and "kill follow" in out.stderr  # running: kill it first
+
+
+@pytest.mark.timeout(180)
+def test_ps_shows_stalled_and_silent(router, services, tmp_path):
+    """An arbiter with no simulator holds no liveliness token (it waits for the world): 3 s after
+    its first 10 s it is ``silent``; once a simulator is up it declares it and is ``running``.
+    SIGSTOP makes it ``stalled`` at once; SIGCONT ``running`` again."""
+    table = [ServiceSpec("arbiter", "arbiter", ("arbiter", "--robot", "r0"), "r0")]
+    sup = Supervisor(router.bus, table, tmp_path / "logs")
+    with bus.open_session(router.bus) as session:
+        runner = threading.Thread(target=sup.run, args=(session,), daemon=True)
+        runner.start()
+        try:
+
+            def state():
+                return {r.name: r for r in sup.table()}["arbiter"]
+
+            wait_for(lambda: state().pid, 30, what="arbiter started")
+            silent = wait_for(
+                lambda: (lambda r: r if r.state == "silent" else None)(state()),
+                60,
+                interval=0.1,
+                what="arbiter silent",
+            )
+            assert silent.uptime_s > 13.0  # absent 3 s past its first 10 s
+            services.start("sim", "sim", "--map", "arena")
+            wait_for(lambda: state().state == "running", 60, what="arbiter live")
+            pid = state().pid
+            os.kill(pid, signal.SIGSTOP)
+            try:
+                wait_for(lambda: state().state == "stalled", 2, what="arbiter stalled")
+            finally:
+                os.kill(pid, signal.SIGCONT)
+            wait_for(lambda: state().state == "running", 10, what="arbiter running again")
+            assert state().pid == pid and state().restarts == 0
+        finally:
+            sup.stop.set()
+            runner.join(30)
