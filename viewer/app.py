@@ -19,9 +19,10 @@ import viser
 from brooks import bus
 from brooks.logs import setup_logging
 from viewer.actions import Actions
+from viewer.feed import Feed
 from viewer.panel import Panel
 from viewer.scene import FOLLOW_HEIGHT, FOV, Scene
-from viewer.state import Feed, StackState
+from viewer.state import StackState
 
 log = logging.getLogger("brooks.viewer")
 
@@ -60,6 +61,7 @@ class Viewer:
         self.scene = Scene(self.server, options.point_size)
         self.panel = Panel(self.server, self.scene, Actions(session, bus_cfg.keys), self.state)
         self._framed = False
+        self.render_failures = 0
         self.server.on_client_connect(lambda c: place_camera(c, self.scene))
 
     @property
@@ -93,7 +95,10 @@ class Viewer:
                     self.scene.update(snap)
                     self.panel.update(snap)
                 except Exception:  # a drawing bug must not take the dashboard down
-                    log.exception("render failed")
+                    self.render_failures += 1
+                    n = self.render_failures
+                    if n <= 5 or n % 100 == 0:  # a bug that repeats every frame: not every one
+                        log.exception("render failed (%d so far)", n)
                 if not self._framed and self.scene.walls:
                     self.frame_world()
             now = time.monotonic()

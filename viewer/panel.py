@@ -1,8 +1,11 @@
-"""The side panel: clock, behaviours and their buttons, live plots, layer toggles, map saving.
+"""The side panel: clock, health, behaviours and their buttons, live plots, layers, map saving.
 
 ``Panel.update(snap)`` runs on the render loop and writes a GUI value only when its text
-changed; the plots are re-sent at most ``PLOT_PERIOD`` s apart. Button callbacks run on viser's
-thread pool and call ``viewer.actions``.
+changed (the text itself comes from ``viewer.text``); the plots are re-sent at most
+``PLOT_PERIOD`` s apart. Button callbacks run on viser's thread pool and call ``viewer.actions``.
+The behaviour controls follow the chosen robot's behaviours (the arbiter's rows and the
+supervisor's behaviour services), at most ``MAX_BEHAVIOURS`` of them, so a flood of names
+cannot grow the page.
 """
 
 from __future__ import annotations
@@ -14,9 +17,14 @@ import time
 import numpy as np
 import viser
 
+from brooks.logs import clip
 from viewer.actions import Actions, map_file, registered_behaviours, render_png
 from viewer.scene import LAYERS, Scene
-from viewer.state import Snapshot
+from viewer.state import MAX_BEHAVIOURS, Snapshot
+from viewer.text import behaviour_text, clock_text, health_text
+
+LABEL = 40
+"""Characters of a behaviour name in a folder or button label."""
 
 log = logging.getLogger("brooks.viewer")
 
@@ -24,56 +32,6 @@ PLOT_PERIOD = 1.0
 """s (wall) between plot updates: each re-sends the whole minute shown."""
 PLOT_POINTS = 150
 """Most samples per plotted series (the minute at 0.4 s spacing; ~3.6 kB per plot update)."""
-
-
-def _yes(flag: bool) -> str:
-    return "yes" if flag else "no"
-
-
-def clock_text(snap: Snapshot) -> str:
-    """The Simulation section's markdown."""
-    c = snap.clock
-    if c is None:
-        return "**sim**: waiting for the simulator"
-    state = "paused" if c.paused else "running"
-    speed = "lock-step" if c.mode == "lockstep" else f"x{c.speed:g}"
-    world = snap.world.name if snap.world is not None else "?"
-    return (
-        f"**t** {c.t:.1f} s · **tick** {c.tick}  \n**mode** {c.mode} ({speed}) · {state} · {world}"
-    )
-
-
-def behaviour_text(r) -> str:
-    """Winner line plus a table of behaviours for one robot's state."""
-    if r is None:
-        return "no robot yet"
-    st = r.status
-    if st is None:
-        return f"**{r.robot}**: waiting for the arbiter"
-    cmd = st.cmd
-    turn = (
-        f"heading {math.degrees(cmd.heading):+.0f}°"
-        if cmd.heading is not None
-        else f"rot {cmd.rot_vel:+.2f} rad/s"
-        if cmd.rot_vel is not None
-        else "no turn"
-    )
-    rows = [
-        f"**winner: {st.winner or 'none'}** · tick {st.tick}  ",
-        f"map {r.n_points // 2} points, {len(r.lines) // 4} lines  ",
-        f"cmd v {cmd.v:+.3f} m/s, {turn}",
-        "",
-        "| behaviour | prio | state | alive | answered | suppressed |",
-        "|---|---|---|---|---|---|",
-    ]
-    for name, b in sorted(r.behaviours.items(), key=lambda kv: -kv[1]["priority"]):
-        label = f"**{name}**" if name == st.winner else name
-        rows.append(
-            f"| {label} | {b['priority']} | {b['state']} | "
-            f"{'alive' if b['alive'] else 'dead'} | {_yes(b['answered'])} | "
-            f"{_yes(b['suppressed'])} |"
-        )
-    return "\n".join(rows)
 
 
 def _finite_rows(a: np.ndarray) -> np.ndarray:
@@ -102,11 +60,13 @@ class Panel:
         self.server, self.scene, self.actions, self.state = server, scene, actions, state
         gui = server.gui
         self._texts: dict[int, str] = {}
-        self.behaviour_rows: dict[str, object] = {}
+        self.behaviour_rows: dict[str, object] = {}  # behaviour name -> its GUI folder
+        self._swap_names: dict[str, str] = {}  # swap dropdown label -> behaviour name
         self.follow = False
         self.robot = ""
         with gui.add_folder("Simulation"):
             self.clock_md = gui.add_markdown("**sim**: waiting for the simulator")
+            self.health_md = gui.add_markdown("**services**: asking the supervisor")
             for op in ("pause", "resume", "reset"):
                 self._button(f"{op} sim", lambda op=op: self.actions.sim(op))
         with gui.add_folder("Robot"):
@@ -120,7 +80,10 @@ class Panel:
             self._button(
                 "swap",
                 lambda: self.actions.behaviour(
-                    "swap", self.swap_from.value, self.swap_to.value, self.robot_dd.value
+                    "swap",
+                    self._swap_names.get(self.swap_from.value, self.swap_from.value),
+                    self.swap_to.value,
+                    self.robot_dd.value,
                 ),
             )
         with gui.add_folder("Plots"):
@@ -213,9 +176,10 @@ class Panel:
                 self.robot_dd.value = names[0]
         r = snap.robots.get(self.robot_dd.value)
         self._set(self.clock_md, clock_text(snap))
-        self._set(self.behaviour_md, behaviour_text(r))
+        self._set(self.health_md, health_text(snap))
+        self._set(self.behaviour_md, behaviour_text(r, snap.clock))
         if r is not None:
-            self._behaviour_controls(r)
+            self._behaviour_controls(control_names(r, snap))
         now = time.monotonic()
         if now - self._plot_sent >= PLOT_PERIOD and r is not None and len(r.plot) >= 2:
             self._plot_sent = now
@@ -223,24 +187,46 @@ class Panel:
             self.err_plot.data = e
             self.near_plot.data = n
 
-    def _behaviour_controls(self, r) -> None:
-        """Kill / start / restart buttons for every behaviour seen; the swap dropdown."""
-        for name in sorted(r.behaviours):
+    def _behaviour_controls(self, names: list[str]) -> None:
+        """Kill / start / restart buttons for ``names``, folders of others removed; the swap
+        dropdown lists the same names (labels clipped, the full name is what is sent)."""
+        for name in [n for n in self.behaviour_rows if n not in names]:
+            self.behaviour_rows.pop(name).remove()
+        for name in names:
             if name in self.behaviour_rows:
                 continue
+            label = clip(name, LABEL)
             with self.behaviour_box:
-                row = self.server.gui.add_folder(name)
+                row = self.server.gui.add_folder(label)
                 with row:
                     for op in ("kill", "start", "restart"):
                         self._button(
-                            f"{op} {name}",
+                            f"{op} {label}",
                             lambda op=op, name=name: self.actions.behaviour(
                                 op, name, robot=self.robot_dd.value
                             ),
                         )
             self.behaviour_rows[name] = row
-        names = tuple(sorted(self.behaviour_rows)) or ("-",)
-        if tuple(self.swap_from.options) != names:
-            self.swap_from.options = names
-            if self.swap_from.value not in names:
-                self.swap_from.value = names[0]
+        self._swap_names = {clip(n, LABEL): n for n in sorted(self.behaviour_rows)}
+        labels = tuple(self._swap_names) or ("-",)
+        if tuple(self.swap_from.options) != labels:
+            self.swap_from.options = labels
+            if self.swap_from.value not in labels:
+                self.swap_from.value = labels[0]
+
+
+def control_names(r, snap: Snapshot) -> list[str]:
+    """The behaviours to offer buttons for on robot ``r``: those the arbiter lists, and the
+    supervisor's behaviour services for this robot (so a killed one keeps its start button
+    after a reset); at most MAX_BEHAVIOURS, sorted."""
+    names = set(r.behaviours)
+    robots = set(snap.robots)
+    for s in snap.services or []:
+        if s.kind != "behaviour":
+            continue
+        base, _, suffix = s.name.rpartition(".")
+        if r.robot != "r0" and base and suffix == r.robot:
+            names.add(base)
+        elif r.robot == "r0" and not (base and suffix in robots):
+            names.add(s.name)
+    return sorted(names)[:MAX_BEHAVIOURS]

@@ -97,6 +97,12 @@ class RobotNodes:
         self.lines = None
         self.lines_key = None
 
+    def remove(self) -> None:
+        """Take every node of this robot out of the scene."""
+        for node in (self.body, self.pose, self.trail, self.sonar, self.epoch_frame, self.lines):
+            if node is not None:
+                node.remove()
+
 
 class Scene:
     """Owns the scene graph and pushes changes from StackState snapshots into it."""
@@ -124,6 +130,8 @@ class Scene:
         with self.server.atomic():
             if snap.world is not None and snap.world.name != self.world_name:
                 self._walls(snap.world)
+            for name in [n for n in self.robots if n not in snap.robots]:
+                self.robots.pop(name).remove()  # the world no longer lists it
             for name, r in snap.robots.items():
                 nodes = self.robots.get(name)
                 if nodes is None:

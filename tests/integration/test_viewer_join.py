@@ -13,7 +13,8 @@ import pytest
 from brooks import bus
 from brooks.messages import MapSnapshot
 from tests.conftest import wait_for
-from viewer.state import Feed, StackState
+from viewer.feed import Feed
+from viewer.state import StackState
 
 URL = re.compile(r"brooks viewer: (http://\S+)")
 

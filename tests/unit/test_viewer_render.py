@@ -11,9 +11,9 @@ from PIL import Image
 
 from brooks.mapfile import parse_map
 from brooks.messages import ArbiterStatus, BehaviourStatus, Clock, Command
-from viewer import actions, panel, scene
+from viewer import actions, panel, scene, text
 from viewer.app import cli
-from viewer.state import RobotState, Snapshot
+from viewer.state import RobotState, Service, Snapshot
 
 
 def test_segments_and_circle_shapes():
@@ -79,18 +79,19 @@ def test_behaviour_text_shows_winner_table_and_dead_rows():
             suppressed=False,
         ),
     }
-    text = panel.behaviour_text(r)
-    assert "winner: avoid" in text
-    assert "heading +135°" in text
-    assert "| **avoid** | 70 | TURN_LEFT | alive |" in text
-    assert "| wander | 50 | FORWARD | dead |" in text
-    assert text.index("avoid") < text.index("wander")  # highest priority first
+    shown = text.behaviour_text(r)
+    assert "winner: avoid" in shown
+    assert "heading +135°" in shown
+    assert "| **avoid** | 70 | TURN\\_LEFT | alive |" in shown  # markdown-escaped underscore
+    assert "| wander | 50 | FORWARD | dead | no | no | no |" in shown
+    assert shown.index("avoid") < shown.index("wander")  # highest priority first
 
 
 def test_clock_text():
     snap = Snapshot(None, Clock(tick=12, t=1.2, mode="lockstep", speed=0.0, paused=True), {}, 0)
-    text = panel.clock_text(snap)
-    assert "tick** 12" in text and "lock-step" in text and "paused" in text
+    shown = text.clock_text(snap)
+    assert "tick** 12" in shown and "lock-step" in shown and "paused" in shown
+    assert "reset at" not in shown and "ignored" not in shown
 
 
 def test_map_file_round_trips_through_the_map_parser():
@@ -133,3 +134,54 @@ def test_plot_arrays_leave_out_nan_and_thin_to_plot_points():
     assert (np.diff(t2) > 0).all()
     empty = panel.plot_arrays(None)
     assert all(len(a) == 2 for a in empty[0] + empty[1])  # uPlot needs two points
+
+
+def test_missing_required_behaviour_and_a_silent_arbiter_are_said_in_the_panel():
+    r = RobotState("r0")
+    r.status = ArbiterStatus(
+        robot="r0",
+        tick=50,
+        t=5.0,
+        winner="",
+        behaviours=[],
+        cmd=Command(robot="r0", tick=50, t=5.0, v=0.0, rot_vel=0.0),
+        epoch=9,
+        missing=["avoid"],
+    )
+    r.behaviours = {
+        "avoid": dict(
+            priority=70,
+            state="S",
+            alive=False,
+            answered=False,
+            active=False,
+            suppressed=False,
+            required=True,
+        )
+    }
+    now = Clock(tick=71, t=7.1, mode="realtime", speed=1.0, paused=False, epoch=9)
+    shown = text.behaviour_text(r, now)
+    assert "**STOP: required behaviour missing: avoid**" in shown
+    assert "winner: none" in shown and "cmd v +0.000 m/s" in shown
+    assert "| avoid | 70 | S | dead | no | no | yes |" in shown
+    assert "**arbiter silent**: its last status is 21 ticks old" in shown
+    fresh = Clock(tick=70, t=7.0, mode="realtime", speed=1.0, paused=False, epoch=9)
+    assert "arbiter silent" not in text.behaviour_text(r, fresh)  # 20 ticks: within bounds
+    other_run = Clock(tick=900, t=90.0, mode="realtime", speed=1.0, paused=False, epoch=10)
+    assert "arbiter silent" not in text.behaviour_text(r, other_run)
+
+
+def test_controls_cover_the_arbiters_rows_and_the_supervisors_behaviours_of_that_robot():
+    r0, r1 = RobotState("r0"), RobotState("r1")
+    r0.behaviours = {"avoid": {}, "follow": {}}
+    services = [
+        Service("sim", "sim", "", "running", 0),
+        Service("avoid", "behaviour", "avoid", "running", 0),
+        Service("wander", "behaviour", "wander", "stopped", 0),  # killed: keeps its buttons
+        Service("wander.r1", "behaviour", "wander", "running", 0),
+    ]
+    snap = Snapshot(None, None, {"r0": r0, "r1": r1}, 1, services=services)
+    assert panel.control_names(r0, snap) == ["avoid", "follow", "wander"]
+    assert panel.control_names(r1, snap) == ["wander"]
+    r0.behaviours = {f"b{i:03d}": {} for i in range(100)}
+    assert len(panel.control_names(r0, snap)) == 32

@@ -51,3 +51,14 @@ def test_layer_toggle_hides_the_layer_frame(server):
     scene.set_visible("sonar", False)
     assert scene.layers["sonar"].visible is False
     assert scene.layers["walls"].visible is True
+
+
+def test_a_robot_the_state_no_longer_has_leaves_the_scene(server):
+    scene = Scene(server)
+    r0, r1 = RobotState("r0"), RobotState("r1")
+    scene.update(Snapshot(None, None, {"r0": r0, "r1": r1}, 1))
+    assert set(scene.robots) == {"r0", "r1"}
+    scene.update(Snapshot(None, None, {"r0": r0}, 2))
+    assert set(scene.robots) == {"r0"}
+    scene.update(Snapshot(None, None, {"r0": r0, "r1": r1}, 3))  # and may come back
+    assert set(scene.robots) == {"r0", "r1"}

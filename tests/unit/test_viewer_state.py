@@ -1,4 +1,4 @@
-"""StackState: latest data per robot, sampling, map catch-up from snapshots, resets."""
+"""StackState: latest data per robot, sampling, map catch-up from snapshots, vanished rows."""
 
 from __future__ import annotations
 
@@ -7,9 +7,7 @@ import math
 from brooks.messages import (
     ArbiterStatus,
     BehaviourStatus,
-    Clock,
     Command,
-    MapLines,
     MapPoints,
     MapSnapshot,
     RobotInfo,
@@ -103,19 +101,6 @@ def test_batches_from_the_start_need_no_snapshot_and_a_gap_asks_for_one():
     r = s.snapshot().robots["r0"]
     assert r.needs_snapshot and r.n_points == 12
     assert s.counts["map_gap"] == 1
-
-
-def test_reset_clock_clears_trail_plot_and_map_and_bumps_the_epoch():
-    s = st.StackState()
-    s.apply("k", Clock(tick=50, t=5.0, mode="realtime", speed=1.0, paused=False))
-    s.apply("k", truth(50))
-    s.apply("k", points(0))
-    s.apply("k", MapLines(robot="r0", tick=50, t=5.0, lines=[0, 0, 1, 0]))
-    before = s.snapshot().robots["r0"]
-    s.apply("k", Clock(tick=0, t=0.0, mode="realtime", speed=1.0, paused=False))
-    r = s.snapshot().robots["r0"]
-    assert r.n_points == 0 and r.lines == [] and len(r.trail) == 0
-    assert r.map_epoch > before.map_epoch
 
 
 def test_behaviour_missing_from_status_is_marked_dead():

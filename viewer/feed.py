@@ -1,0 +1,192 @@
+"""The dashboard's Zenoh side: subscribe to the stack, ask its queryables, feed a StackState.
+
+Zenoh callbacks only decode, check and queue (one ``brooks.bus.Inbox`` per topic, so each
+topic's own size limit and message type apply before anything is parsed); the queue is bounded,
+and a message that finds it full is dropped and counted. One worker thread folds queued messages
+into the ``StackState``. Requests (world, robot info, map snapshots, the supervisor's ``list``)
+run on a second thread with short timeouts, never on Zenoh's threads and never on the worker,
+so a missing simulator or supervisor cannot hold up the live data.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import threading
+
+import zenoh
+
+from brooks import bus
+from brooks.codec import max_bytes
+from brooks.keys import Keys
+from brooks.logs import clip
+from brooks.messages import (
+    ArbiterStatus,
+    Clock,
+    MapLines,
+    MapPoints,
+    MapSnapshot,
+    Pose,
+    RobotInfo,
+    Sonar,
+    SupervisorReply,
+    SupervisorRequest,
+    Truth,
+    WorldInfo,
+)
+from viewer.state import StackState
+
+log = logging.getLogger("brooks.viewer")
+
+QUEUE_MAX = 4096
+"""Messages waiting for the worker; more are dropped (the worker is far faster than the sim)."""
+SERVICES_PERIOD = 2.0
+"""s between the supervisor ``list`` requests that feed the panel's health line."""
+SUPERVISOR_TIMEOUT = 1.0
+"""s to wait for the supervisor's ``list``; two misses in a row mean "no supervisor"."""
+
+
+class Feed:
+    """Subscribes to the stack, feeds a StackState, and fetches world, robot info, snapshots and
+    the supervisor's table.
+
+    Requests are retried every ``retry`` s until answered, so the dashboard can join a stack at
+    any time; the supervisor is asked every ``services_period`` s.
+    """
+
+    TOPICS = (
+        ("clock", Clock),
+        ("*/truth", Truth),
+        ("*/sonar", Sonar),
+        ("*/map/pose", Pose),
+        ("*/map/points", MapPoints),
+        ("*/map/lines", MapLines),
+        ("*/arbiter/status", ArbiterStatus),
+    )
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        keys: Keys,
+        state: StackState,
+        retry: float = 1.0,
+        query_timeout: float = 0.5,
+        services_period: float = SERVICES_PERIOD,
+        queue_max: int = QUEUE_MAX,
+    ):
+        self.session, self.keys, self.state = session, keys, state
+        self.retry, self.query_timeout = retry, query_timeout
+        self.services_period = services_period
+        self.queue: queue.Queue = queue.Queue(maxsize=queue_max)
+        self.dropped = 0  # messages that found the queue full
+        self.inboxes = {}
+        self.subs = []
+        for topic, cls in self.TOPICS:
+            inbox = bus.Inbox(cls, name=f"viewer {topic}")
+            inbox.on_message = self._handler(inbox, topic)
+            self.inboxes[topic] = inbox
+            self.subs.append(session.declare_subscriber(f"{keys.ns}/{topic}", inbox))
+        self._misses = 0
+
+    def _handler(self, inbox: bus.Inbox, topic: str):
+        """The on_message of one topic's inbox: check the key names the message's robot, queue."""
+        ns, suffix = self.keys.ns, topic.removeprefix("*/")
+        per_robot = topic.startswith("*/")
+
+        def on_message(key: str, msg) -> None:
+            if per_robot and key != f"{ns}/{msg.robot}/{suffix}":
+                inbox.reject(key, f"robot {clip(msg.robot, 80)!r} differs from the key")
+                return
+            try:
+                self.queue.put_nowait((key, msg))
+            except queue.Full:
+                self.dropped += 1
+                if self.dropped == 1 or self.dropped % 1000 == 0:
+                    log.warning("viewer queue full: %d messages dropped", self.dropped)
+
+        return on_message
+
+    def run(self, stop: threading.Event) -> None:
+        """Apply queued messages until ``stop``; the asker thread polls the queryables."""
+        asker = threading.Thread(
+            target=self._ask_loop, args=(stop,), name="viewer-ask", daemon=True
+        )
+        asker.start()
+        while not stop.is_set():
+            try:
+                key, msg = self.queue.get(timeout=0.05)
+            except queue.Empty:
+                continue
+            self.state.apply(key, msg)
+        asker.join(5.0)
+
+    def _ask_loop(self, stop: threading.Event) -> None:
+        import time
+
+        next_services = 0.0
+        while not stop.is_set():
+            self.poll()
+            now = time.monotonic()
+            if now >= next_services:
+                next_services = now + self.services_period
+                self.poll_services()
+            stop.wait(self.retry)
+
+    def poll(self) -> None:
+        """Ask for what is still missing: the world, each robot's info, map snapshots."""
+        st = self.state
+        with st.lock:
+            need_world = st.world is None or st.world_stale
+            need_info = [n for n, r in st.robots.items() if r.info is None]
+            need_snap = [n for n, r in st.robots.items() if r.needs_snapshot]
+        if need_world:
+            self._ask(self.keys.world(), WorldInfo)
+        for name in need_info:
+            self._ask(self.keys.robot_info(name), RobotInfo)
+        for name in need_snap:
+            self._ask(self.keys.map_snapshot(name), MapSnapshot)
+
+    def poll_services(self) -> None:
+        """The supervisor's table for the panel's health line; two misses clear it."""
+        try:
+            replies = bus.request(
+                self.session,
+                self.keys.supervisor(),
+                SupervisorRequest(op="list"),
+                SupervisorReply,
+                timeout=SUPERVISOR_TIMEOUT,
+            )
+        except zenoh.ZError as exc:  # session closing
+            log.debug("supervisor list failed: %s", exc)
+            replies = []
+        reply = next((r for r in replies if r.ok), None)
+        if reply is not None:
+            self._misses = 0
+            self.state.apply(self.keys.supervisor(), reply)
+            return
+        self._misses += 1
+        if self._misses >= 2:
+            self.state.no_supervisor()
+
+    def _ask(self, key: str, expected: type) -> None:
+        limit = max_bytes(expected)
+        try:
+            for reply in self.session.get(key, timeout=self.query_timeout):
+                if reply.ok is None:
+                    continue
+                try:
+                    if len(reply.ok.payload) > limit:  # before copying it out
+                        raise bus.DecodeError(f"reply of {len(reply.ok.payload)} bytes")
+                    msg = bus.decode(reply.ok.payload.to_bytes(), expected)
+                except bus.DecodeError as exc:
+                    with self.state.lock:
+                        self.state.counts["bad_reply"] += 1
+                    log.warning("bad reply on %s: %s", clip(key), clip(exc))
+                    continue
+                self.state.apply(key, msg)
+        except zenoh.ZError as exc:  # session closing
+            log.debug("query %s failed: %s", key, exc)
+
+    def close(self) -> None:
+        for s in self.subs:
+            s.undeclare()

@@ -1,0 +1,202 @@
+"""One robot as the dashboard knows it: latest pose, sonar and status, sampled trail and plots,
+the behaviour rows and the map, all bounded.
+
+``RobotState`` is owned by ``viewer.state.StackState`` and changed only under its lock; the
+methods here fold one message each and count what they refuse in the ``counts`` they are given.
+Fast lock-step runs are sampled, not replayed: the trail and the plots take a sample at most
+every ``SAMPLE_DT`` s of sim time.
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+from dataclasses import dataclass, field, replace
+
+from brooks.messages import ArbiterStatus, MapPoints, MapSnapshot, Pose, RobotInfo, Sonar, Truth
+
+SAMPLE_DT = 0.2
+"""s of sim time between trail and plot samples (5 samples per sim second)."""
+PLOT_WINDOW = 60.0
+"""s of sim time the live plots cover."""
+TRAIL_LEN = 600
+"""Trail samples kept per robot (two minutes of sim time at SAMPLE_DT)."""
+FOLLOW_SETPOINT = 0.5
+"""m, the seed's edge-following distance; the plotted follow error is side range - this."""
+FOLLOW_RANGE = 1.0
+"""m, edges farther than this are not followed (the seed's 1000 mm)."""
+SIDE_MIN, SIDE_MAX = math.radians(30.0), math.radians(130.0)
+"""|heading| band (rad) of the side-looking transducers used for the follow error."""
+MAX_BEHAVIOURS = 32
+"""Behaviour rows kept per robot (the arbiter's own limit); the highest priorities win."""
+MAX_PENDING = 64
+"""Map batches held while a snapshot is awaited; older ones go (the snapshot covers them)."""
+
+
+def follow_error(sonar: Sonar, info: RobotInfo | None) -> float:
+    """Nearest side-looking sonar range minus FOLLOW_SETPOINT, m; NaN when no edge is in range.
+
+    Without RobotInfo every transducer counts. This is the dashboard's own estimate of what the
+    follow behaviour is correcting, so it shows even while another behaviour wins.
+    """
+    ranges = sonar.ranges
+    if info is not None and len(info.sonar_heading) == len(ranges):
+        side = [SIDE_MIN <= abs(h) <= SIDE_MAX for h in info.sonar_heading]
+        ranges = [r for r, s in zip(ranges, side, strict=True) if s]
+    near = min(ranges, default=math.inf)
+    return near - FOLLOW_SETPOINT if near <= FOLLOW_RANGE else math.nan
+
+
+def _pending() -> collections.deque:
+    return collections.deque(maxlen=MAX_PENDING)
+
+
+@dataclass
+class RobotState:
+    """Everything the dashboard knows about one robot."""
+
+    robot: str
+    info: RobotInfo | None = None
+    truth: Truth | None = None
+    pose: Pose | None = None
+    sonar: Sonar | None = None
+    status: ArbiterStatus | None = None
+    trail: collections.deque = field(default_factory=lambda: collections.deque(maxlen=TRAIL_LEN))
+    plot: collections.deque = field(default_factory=collections.deque)  # (t, err, sonar, clear)
+    points: list[float] = field(default_factory=list)  # flat x, y, m: the whole map so far
+    lines: list[float] = field(default_factory=list)
+    map_seq: int = -1  # last batch applied
+    pending: collections.deque = field(default_factory=_pending)  # batches awaiting a snapshot
+    map_epoch: int = 0  # bumped when the map restarts (reset), so the scene drops its chunks
+    needs_snapshot: bool = True
+    behaviours: dict[str, dict] = field(default_factory=dict)  # name -> last BehaviourStatus row
+    last_sample_t: float = -math.inf
+    n_points: int = 0  # coordinates in ``points`` at snapshot time (points is append-only)
+
+    def copy(self) -> RobotState:
+        """A copy for one render (``points`` is shared: it is only ever appended to)."""
+        return replace(
+            self,
+            trail=collections.deque(self.trail),
+            plot=collections.deque(self.plot),
+            lines=list(self.lines),
+            pending=collections.deque(),
+            behaviours={k: dict(v) for k, v in self.behaviours.items()},
+            n_points=len(self.points),
+        )
+
+    def new_run(self) -> None:
+        """A reset or a simulator restart: forget everything about the old run but the model."""
+        self.truth = self.pose = self.sonar = self.status = None
+        self.behaviours = {}
+        self.trail.clear()
+        self.plot.clear()
+        self.last_sample_t = -math.inf
+        self.clear_map()
+
+    def clear_map(self) -> None:
+        self.points = []
+        self.lines = []
+        self.map_seq = -1
+        self.map_epoch += 1
+        self.pending.clear()
+        self.needs_snapshot = True
+
+    def apply(self, msg, counts) -> None:
+        """Fold a Truth, Sonar, Pose or ArbiterStatus of the current run; the newest wins."""
+        if isinstance(msg, Truth):
+            self._truth(msg)
+        elif isinstance(msg, Sonar):
+            if self.sonar is None or msg.tick >= self.sonar.tick:
+                self.sonar = msg
+        elif isinstance(msg, Pose):
+            if self.pose is None or msg.tick >= self.pose.tick:
+                self.pose = msg
+        elif self.status is None or msg.tick >= self.status.tick:
+            self._status(msg, counts)
+
+    def _truth(self, msg: Truth) -> None:
+        if self.truth is not None and msg.tick < self.truth.tick:
+            return  # late: a newer one is shown
+        self.truth = msg
+        if msg.t - self.last_sample_t < SAMPLE_DT - 1e-6:  # tolerate float tick * dt
+            return
+        self.last_sample_t = msg.t
+        self.trail.append((msg.x, msg.y))
+        sonar = self.sonar
+        sonar_min = min(sonar.ranges) if sonar is not None else math.nan
+        err = follow_error(sonar, self.info) if sonar is not None else math.nan
+        self.plot.append((msg.t, err, sonar_min, msg.clearance))
+        while self.plot and self.plot[0][0] < msg.t - PLOT_WINDOW:
+            self.plot.popleft()
+
+    def _status(self, msg: ArbiterStatus, counts) -> None:
+        self.status = msg
+        rows = sorted(msg.behaviours, key=lambda b: (-b.priority, b.name))[:MAX_BEHAVIOURS]
+        if len(msg.behaviours) > MAX_BEHAVIOURS:
+            counts["behaviours_dropped"] += len(msg.behaviours) - MAX_BEHAVIOURS
+        listed = {b.name for b in rows}
+        for name, row in self.behaviours.items():
+            if name not in listed:  # the arbiter no longer lists it: gone
+                row.update(alive=False, answered=False, active=False, suppressed=False)
+        for b in rows:
+            if b.name not in self.behaviours and len(self.behaviours) >= MAX_BEHAVIOURS:
+                # full: forget a row the arbiter no longer lists (there is one, since at most
+                # MAX_BEHAVIOURS names are listed and this one is not kept yet)
+                del self.behaviours[next(n for n in self.behaviours if n not in listed)]
+            self.behaviours[b.name] = {
+                "priority": b.priority,
+                "state": b.state,
+                "alive": b.alive,
+                "answered": b.answered,
+                "active": b.active,
+                "suppressed": b.suppressed,
+                "required": b.required,
+            }
+
+    def add_points(self, msg: MapPoints, free: int, counts) -> None:
+        """One batch: in order it is drawn; a gap or a late join asks for a snapshot. At most
+        ``free`` more coordinates are kept (the all-robots budget)."""
+        if msg.seq == 0 and self.map_seq >= 0:
+            self.clear_map()  # the mapper started over
+            self.needs_snapshot = False
+        if self.needs_snapshot and msg.seq > 0:
+            self.pending.append(msg)  # joined late: hold batches until the snapshot arrives
+            return
+        if msg.seq <= self.map_seq:
+            return  # already have it
+        if msg.seq != self.map_seq + 1:
+            counts["map_gap"] += 1
+            self.needs_snapshot = True  # missed a batch: catch up from the mapper
+            self.pending.append(msg)
+            return
+        self.needs_snapshot = False
+        self._extend(msg.xy, free, counts)
+        self.map_seq = msg.seq
+
+    def _extend(self, xy: list[float], free: int, counts) -> int:
+        if len(xy) <= free:
+            self.points.extend(xy)
+            return free - len(xy)
+        counts["map_full"] += 1
+        return free
+
+    def set_snapshot(self, msg: MapSnapshot, free: int, counts) -> None:
+        """The mapper's whole map, then the held batches that follow it; ``free`` coordinates
+        may be added to what this robot holds now."""
+        pending = sorted(self.pending, key=lambda b: b.seq)
+        self.pending.clear()
+        if msg.seq >= self.map_seq:
+            free += len(self.points)
+            if len(msg.xy) > free:
+                counts["map_full"] += 1
+            self.points = list(msg.xy[: free - free % 2])
+            free -= len(self.points)
+            self.lines = list(msg.lines)
+            self.map_seq = msg.seq
+            self.map_epoch += 1  # the scene redraws the map from scratch
+        self.needs_snapshot = False
+        for batch in pending:
+            if batch.seq == self.map_seq + 1:
+                free = self._extend(batch.xy, free, counts)
+                self.map_seq = batch.seq
