@@ -221,6 +221,7 @@ class SimService:
             self.publish_clock()
         elif req.op == "resume":
             self.paused = False
+            self.waited_since = time.monotonic()  # lock-step: the wait for this tick starts now
             self.publish_clock()
         elif req.op == "reset":
             self.reset()
@@ -235,14 +236,19 @@ class SimService:
 
     def reset(self) -> None:
         """A new run: tick 0 of a new epoch, every pending and per-robot command dropped (the
-        robots are rebuilt), tick 0 published next (at once unless paused). Commands still queued
+        robots are rebuilt), tick 0 published at once, paused or not. Commands still queued
         for the old run carry its epoch and are dropped as stale when taken."""
-        old = self.sim.epoch
+        old, tick = self.sim.epoch, self.sim.tick
         self.sim.reset()
         self.pending.clear()
-        self.need_publish = True
         self.finished = False
-        log.info("sim: reset at tick %d: epoch %d -> %d", self.sim.tick, old, self.sim.epoch)
+        if self.lockstep:  # (lock held) out now, paused or not: controllers answer at once
+            self.publish()
+            self.need_publish = False
+            self.waited_since = time.monotonic()
+        else:  # the loop publishes it next, paused or not, and re-bases its deadline
+            self.need_publish = True
+        log.info("sim: reset at tick %d: epoch %d -> %d", tick, old, self.sim.epoch)
 
     def status(self) -> str:
         return (

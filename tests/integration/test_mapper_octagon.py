@@ -68,7 +68,7 @@ class Driver:
         tangent = math.atan2(dy, dx) + math.pi / 2 - 0.8 * (RADIUS - math.hypot(dx, dy))
         err = (tangent - tr.theta + math.pi) % (2 * math.pi) - math.pi
         w = max(-1.0, min(1.0, SPEED / RADIUS + 2.0 * err))
-        return Command("r0", tr.tick, tr.t, SPEED, rot_vel=w, source="test")
+        return Command("r0", tr.tick, tr.t, SPEED, rot_vel=w, source="test", epoch=tr.epoch)
 
     def _run(self):
         while not self.stop.is_set():
@@ -79,7 +79,8 @@ class Driver:
             self.truth[tr.tick] = tr
             if tr.tick >= self.ticks:
                 self.done.set()
-                bus.put(self.pub, Command("r0", tr.tick, tr.t, 0.0, source="test"))
+                stop = Command("r0", tr.tick, tr.t, 0.0, source="test", epoch=tr.epoch)
+                bus.put(self.pub, stop)
             else:
                 bus.put(self.pub, self._command(tr))
 

@@ -6,7 +6,6 @@ import math
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import msgpack
 import pytest
@@ -15,9 +14,8 @@ from brooks import bus
 from brooks.codec import encode
 from brooks.messages import Clock, Command, Reply, RobotInfo, SimControl, Sonar, Truth, WorldInfo
 from brooks.robots import SONAR_RING
-from tests.conftest import wait_for
+from tests.conftest import corpus_map, wait_for
 
-MAPS = Path("/work/shared/maps")
 FRONT_X = SONAR_RING[3][0]
 
 
@@ -61,8 +59,13 @@ def start_sim(services, router, client, *args):
     return child
 
 
-def command(pub, tick, v, rot_vel=None, robot="r0"):
-    bus.put(pub, Command(robot=robot, tick=tick, t=tick * 0.1, v=v, rot_vel=rot_vel))
+def command(pub, answering: Truth, v, rot_vel=None, robot="r0"):
+    """Send the command that answers the tick (and run epoch) of ``answering``."""
+    k = answering.tick
+    bus.put(
+        pub,
+        Command(robot=robot, tick=k, t=k * 0.1, v=v, rot_vel=rot_vel, epoch=answering.epoch),
+    )
 
 
 @pytest.mark.timeout(60)
@@ -78,7 +81,7 @@ def test_sensors_agree_with_geometry_while_driving(router, client, services):
     odom_inbox = bus.Inbox(name="odom")
     sub = client.declare_subscriber(router.keys.odom("r0"), odom_inbox)
     for _ in range(15):  # back away at 0.3 m/s for 1.5 s
-        command(pub, 0, -0.3)
+        command(pub, w.latest(), -0.3)
         time.sleep(0.1)
     wait_for(lambda: w.latest().x < 6.8, what="robot backing up")
     time.sleep(0.3)
@@ -101,8 +104,9 @@ def test_watchdog_stops_a_robot_whose_client_goes_quiet(router, client, services
     start_sim(services, router, client, "--map", "arena")
     w = Watcher(client, router.keys)
     pub = bus.publisher(client, router.keys.cmd("r0"))
+    wait_for(lambda: w.latest(), what="truth")
     for _ in range(15):
-        command(pub, 0, 0.4)
+        command(pub, w.latest(), 0.4)
         time.sleep(0.1)
     wait_for(lambda: w.latest() and w.latest().v > 0.3, what="robot moving")
     last_cmd = time.monotonic()  # the last command asked for 0.4 m/s: only the watchdog stops it
@@ -156,7 +160,7 @@ def lockstep_trace(router, client, services, seed, ticks=40):
         wait_for(lambda k=k: k in w.poll().sonar and k in w.truth, timeout=10, what=f"tick {k}")
         tr, so = w.truth[k], w.sonar[k]
         trace.append((tr.x, tr.y, tr.theta, tr.v, tr.w, tuple(so.ranges)))
-        command(pub, k, 0.5, rot_vel=0.6 * math.sin(k / 6.0))
+        command(pub, tr, 0.5, rot_vel=0.6 * math.sin(k / 6.0))
     child.stop()
     return trace
 
@@ -183,7 +187,7 @@ def test_lockstep_runs_with_the_same_seed_are_identical(router, client, services
     ],
 )
 def test_real_maps_load_and_start_at_robot_home(router, client, services, name, home):
-    start_sim(services, router, client, "--map", str(MAPS / name), "--mode", "lockstep")
+    start_sim(services, router, client, "--map", str(corpus_map(name)), "--mode", "lockstep")
     # a queryable can lag its process's liveliness token by a moment: ask until it answers
     (info,) = wait_for(
         lambda: bus.request(client, router.keys.robot_info("r0"), None, RobotInfo), what="info"

@@ -2,7 +2,6 @@
 
 import itertools
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,8 +10,7 @@ from brooks.mapfile import MapData, load_map
 from services.sim.placement import GAP, place_robots
 from services.sim.simulator import SimConfig, Simulator
 from services.sim.world import World, segments_cross
-
-MAPS = Path("/work/shared/maps")
+from tests.conftest import corpus_map
 
 
 def test_r0_starts_at_robot_home():
@@ -21,7 +19,7 @@ def test_r0_starts_at_robot_home():
 
 
 def test_triangle_home():
-    s = Simulator(load_map(MAPS / "triangle.map"))
+    s = Simulator(load_map(corpus_map("triangle.map")))
     x, y, th = s.starts[0]
     assert (x, y) == pytest.approx((5.09, 3.58)) and th == pytest.approx(math.radians(54))
 
