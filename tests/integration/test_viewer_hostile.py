@@ -1,0 +1,149 @@
+"""The dashboard's feed over a real router, fed hostile messages: oversized payloads, wrong
+types, a robot field that is not the key's, robots the world does not list, far-future ticks,
+foreign epochs, a flood of behaviour names and an outsized supervisor table. Each is refused or
+bounded, what the panel would show stays short, and the live run is still shown afterwards."""
+
+from __future__ import annotations
+
+import threading
+
+import pytest
+
+from brooks import bus
+from brooks.codec import encode
+from brooks.messages import (
+    ArbiterStatus,
+    BehaviourStatus,
+    Clock,
+    Command,
+    ServiceInfo,
+    SupervisorReply,
+    Truth,
+    WorldInfo,
+)
+from tests.conftest import wait_for
+from viewer import text
+from viewer.feed import Feed
+from viewer.state import MAX_SERVICES, StackState
+
+E1, E2 = 1234, 5678
+
+
+def truth(tick: int, epoch: int, robot: str = "r0", x: float = 0.0) -> Truth:
+    return Truth(
+        robot=robot,
+        tick=tick,
+        t=tick * 0.1,
+        x=x,
+        y=0.0,
+        theta=0.0,
+        v=0.0,
+        w=0.0,
+        clearance=1.0,
+        collided=False,
+        epoch=epoch,
+    )
+
+
+def clock(tick: int, epoch: int) -> Clock:
+    return Clock(tick=tick, t=tick * 0.1, mode="realtime", speed=1.0, paused=False, epoch=epoch)
+
+
+def status(tick: int, epoch: int, names, winner: str = "avoid") -> ArbiterStatus:
+    rows = [
+        BehaviourStatus(
+            name=n,
+            priority=p,
+            state="S",
+            alive=True,
+            answered=True,
+            active=True,
+            suppressed=False,
+        )
+        for n, p in names
+    ]
+    cmd = Command(robot="r0", tick=tick, t=tick * 0.1, v=0.2, epoch=epoch)
+    return ArbiterStatus(
+        robot="r0", tick=tick, t=tick * 0.1, winner=winner, behaviours=rows, cmd=cmd, epoch=epoch
+    )
+
+
+@pytest.mark.timeout(120)
+def test_hostile_messages_are_refused_or_bounded_and_the_live_run_still_shows(router, client):
+    keys = router.keys
+    ns = keys.ns
+    world = WorldInfo(name="w", walls=[], points=[], robots=["r0"], dt=0.1, mode="realtime")
+    big_table = [
+        ServiceInfo(
+            name="s" * 200 + str(i),
+            kind="behaviour",
+            impl="x",
+            pid=1,
+            state="stalled",
+            restarts=0,
+            uptime_s=1.0,
+        )
+        for i in range(150)
+    ]
+    served = [
+        bus.serve(client, keys.world(), lambda _r: world),
+        bus.serve(
+            client, keys.supervisor(), lambda _r: SupervisorReply(ok=True, services=big_table)
+        ),
+    ]
+    state = StackState(clock=lambda: 0.0)  # the gates' quiet second never passes: no timing luck
+    stop = threading.Event()
+    with bus.open_session(router.bus) as session:
+        feed = Feed(session, keys, state, retry=0.2, services_period=0.2)
+        worker = threading.Thread(target=feed.run, args=(stop,), daemon=True)
+        worker.start()
+        try:
+            wait_for(lambda: state.snapshot().world is not None, what="the world")
+            wait_for(lambda: state.snapshot().services, what="the supervisor's table")
+
+            def put(key: str, msg) -> None:
+                client.put(f"{ns}/{key}", msg if isinstance(msg, bytes) else encode(msg))
+
+            for k in range(30):  # the live run
+                put("r0/truth", truth(k, E1))
+                put("clock", clock(k, E1))
+            wait_for(lambda: (c := state.snapshot().clock) and c.tick == 29, what="tick 29")
+            rejected = {t: i.rejected for t, i in feed.inboxes.items()}
+            put("r0/truth", b"\x81" + b"x" * 100_000)  # over Truth's 64 KiB: refused unread
+            put("r0/arbiter/status", b"x" * (1 << 20))  # over ArbiterStatus's 256 KiB
+            put("r0/truth", clock(30, E1))  # a Clock where a Truth belongs
+            put("r0/truth", truth(30, E1, robot="r1", x=7.0))  # not the key's robot
+            put("r9/truth", truth(30, E1, robot="r9"))  # a robot the world does not list
+            put("clock", clock(2**52, E1))  # far in the future
+            put("r0/truth", truth(2**52, E1, x=8.0))
+            put("clock", clock(5000, 999))  # another run, well into it
+            put("r0/truth", truth(5000, 999, x=9.0))
+            flood = [("avoid", 70)] + [(f"{'n' * 90}{i}", i % 60) for i in range(1000)]
+            put("r0/arbiter/status", status(29, E1, flood, winner="w" * 4000))
+            put("r0/truth", truth(31, E1, x=1.0))  # the live run goes on
+            put("clock", clock(31, E1))
+
+            def caught_up():
+                snap = state.snapshot()
+                r = snap.robots["r0"]
+                return snap.clock.tick == 31 and r.truth.tick == 31 and r.status and snap
+
+            snap = wait_for(caught_up, what="the live run after the hostile messages")
+        finally:
+            stop.set()
+            worker.join(5)
+            feed.close()
+    for s in served:
+        s.undeclare()
+    grew = {t: i.rejected - rejected[t] for t, i in feed.inboxes.items()}
+    assert grew["*/truth"] == 3 and grew["*/arbiter/status"] == 1, grew
+    r = snap.robots["r0"]
+    assert set(snap.robots) == {"r0"} and r.truth.x == 1.0 and snap.clock.epoch == E1
+    assert snap.ignored == {"old run": 2, "far ahead": 2, "unknown robot": 1}
+    assert len(r.behaviours) == 32 and "avoid" in r.behaviours
+    assert len(snap.services) == MAX_SERVICES
+    for shown in (text.clock_text(snap), text.health_text(snap), text.behaviour_text(r)):
+        assert max(len(line) for line in shown.splitlines()) < 600, shown[:2000]
+    assert "...(4000 chars)" in text.behaviour_text(r)
+    assert "and 56 more" in text.health_text(snap)  # 8 named of the 64 kept
+    assert feed.dropped == 0
