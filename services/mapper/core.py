@@ -7,8 +7,8 @@ What it believes (docs/mapper.md, "What the mapper refuses"):
   in the world frame, is kept); ``OLD`` and ``AHEAD`` messages are refused. An odometry tick at
   or below the newest of its run is a duplicate or stale and refused too.
 - Physics: an odometry increment beyond what ``max_vel`` allows over its tick gap
-  (``guard.WheelLimit``) is refused, never integrated. ``RESYNC`` consecutive refused messages
-  that agree with one another (a real encoder jump) re-anchor the encoders; the pose is kept.
+  (``guard.WheelLimit``) is refused, never integrated (``odometry.RunReckoner`` decides, and
+  follows a jump only when ``RESYNC`` messages in a row agree with it).
 - The world: map points and the grid stay within ``guard.Extent`` of ``WorldInfo``.
 - Memory: sweeps waiting for their odometry are capped (``MAX_WAITING``).
 Every refusal goes to ``reject(msg, reason)`` (the service passes ``Inbox.reject``) and is
@@ -23,16 +23,16 @@ from __future__ import annotations
 import logging
 import math
 import threading
-from collections import Counter, OrderedDict
+from collections import Counter
 from dataclasses import dataclass
 
 import numpy as np
 
 from brooks.messages import MapLines, MapPoints, MapSnapshot, Odom, Pose, RobotInfo, Sonar
 from brooks.ticks import AHEAD_, FRESH, NEW, OK, OLD, TickGate
-from services.mapper.deadreckon import DeadReckoner
 from services.mapper.grid import GridPoints, OccupancyGrid
 from services.mapper.guard import Extent, WheelLimit
+from services.mapper.odometry import RunReckoner
 from services.mapper.points import PointBatcher, echo_points
 from services.mapper.ransac import LineMap
 
@@ -45,13 +45,6 @@ in a fast lock-step run is more than 50 ticks; 1000 poses cost a few tens of kB.
 
 MAX_WAITING = 1000
 """Sweeps kept waiting for odometry at most (the oldest goes first): 16 ranges each, < 1 MB."""
-
-STASH = 4
-"""Runs whose dead reckoning is kept after they end, in case their epoch comes back."""
-
-RESYNC = 3
-"""Consecutive implausible odometry messages, each plausible after the one before, that make the
-mapper accept the encoders' new reading as a fresh base (the pose does not move)."""
 
 
 @dataclass
@@ -84,10 +77,10 @@ class Mapper:
         gate: TickGate | None = None,
     ):
         self.info, self.opt = info, options
-        self.dr = DeadReckoner.from_info(info, options.midpoint)
         self.wheels = WheelLimit(info, dt or (world.dt if world is not None else 0.1))
         start = (info.start_x, info.start_y)
         self.extent = None if world is None else Extent.of_world(world, start, info.max_range)
+        self.odo = RunReckoner(info, self.wheels, self.extent, options.midpoint)
         self.batcher = PointBatcher(
             info.sonar_x,
             info.sonar_y,
@@ -117,14 +110,11 @@ class Mapper:
         self.unpaired = 0  # sweeps dropped for want of odometry
         self.outside = 0  # points dropped for lying outside the world's extent
         self.resets = 0  # runs ended by a new epoch
-        self.resyncs = 0  # encoder re-anchorings
         self.reloaded = 0  # points read back from the store
         self._sweeps = 0  # sonar sweeps seen
         self._poses: dict[int, tuple[float, float, float]] = {}
         self._sonar: dict[int, Sonar] = {}
         self._swept: dict[int, None] = {}  # ticks whose sweep is mapped (ordered, recent)
-        self._stash: OrderedDict = OrderedDict()  # epoch -> (tick, x, y, theta, encoders)
-        self._suspect = None  # (tick, left, right, count): implausible odometry that agrees
         self._lines_dirty = False
         self._lines_tick = -(10**9)
 
@@ -133,13 +123,13 @@ class Mapper:
         """Dead-reckon; returns ``[Pose, *MapPoints]`` (points if a sweep was waiting)."""
         if not self._admit(odom, "odom"):
             return []
-        if self.tick < 0:
-            self._start(odom)
-        elif odom.tick <= self.tick:
-            kind = "duplicate" if odom.tick == self.tick else "stale"
-            return self._refuse(odom, kind, f"odometry tick {odom.tick}, newest {self.tick}")
-        elif not self._step(odom):
-            return []
+        refusal = self.odo.feed(odom)
+        if refusal is not None:
+            return self._refuse(odom, *refusal)
+        if self.odo.went_back:  # the newest tick was a lie: forget what came after this one
+            for d in (self._poses, self._swept, self._sonar):
+                for k in [k for k in d if k > odom.tick]:
+                    del d[k]
         self.epoch, self.tick, self.t = odom.epoch, odom.tick, odom.t
         x, y, th = pose = self.dr.pose
         self._poses[odom.tick] = pose
@@ -208,12 +198,7 @@ class Mapper:
     def _new_run(self, msg) -> None:
         """A reset or a simulator restart: forget the run's pairing state, keep the map."""
         self.resets += 1
-        if self.tick >= 0:  # kept in case the run comes back (a forged epoch came between)
-            d = self.dr
-            self._stash[self.epoch] = (self.tick, d.x, d.y, d.theta, d._last)
-            self._stash.move_to_end(self.epoch)
-            while len(self._stash) > STASH:
-                self._stash.popitem(last=False)
+        self.odo.end_run()
         log.warning(
             "new run (epoch %d at tick %d, was epoch %d at tick %d): dead reckoning restarts",
             msg.epoch,
@@ -221,7 +206,7 @@ class Mapper:
             self.epoch,
             self.tick,
         )
-        self.tick, self._suspect = -1, None
+        self.tick = -1
         self._poses.clear()
         self._sonar.clear()
         self._swept.clear()
@@ -229,60 +214,14 @@ class Mapper:
         with self.lock:
             self.mapped = -1
 
-    def _start(self, odom: Odom) -> None:
-        """The run's first odometry: resume the run before if it is the same one (a forged
-        epoch came between), else the start pose at a run's start, else (joined a running
-        simulation) the odometry's own pose."""
-        s, i = self._stash.pop(odom.epoch, None), self.info
-        if s is not None and odom.tick > s[0]:
-            d_left, d_right = odom.left_ticks - s[4][0], odom.right_ticks - s[4][1]
-            if self.wheels.plausible(d_left, d_right, odom.tick - s[0]):
-                log.warning("epoch %d back at tick %d: resumed", odom.epoch, odom.tick)
-                self.dr.reset(s[1], s[2], s[3], *s[4])
-                self.dr.update(odom.left_ticks, odom.right_ticks)
-                return
-        pose = (odom.x, odom.y, odom.theta)
-        if (
-            odom.tick <= FRESH
-            or not all(map(math.isfinite, pose))
-            or (self.extent is not None and pose[:2] not in self.extent)
-        ):
-            pose = (i.start_x, i.start_y, i.start_theta)
-            if odom.tick > FRESH:
-                log.warning("joined at tick %d with an odd odometry pose: start pose", odom.tick)
-        else:
-            log.warning("joined at tick %d: dead reckoning from the odometry pose", odom.tick)
-        self.dr.reset(*pose, odom.left_ticks, odom.right_ticks)
+    @property
+    def dr(self):
+        """The dead reckoner (its ``pose``)."""
+        return self.odo.dr
 
-    def _step(self, odom: Odom) -> bool:
-        """Integrate a plausible increment; refuse (or, after ``RESYNC``, re-anchor) another."""
-        last = self.dr._last
-        d_left, d_right = odom.left_ticks - last[0], odom.right_ticks - last[1]
-        if self.wheels.plausible(d_left, d_right, odom.tick - self.tick):
-            self._suspect = None
-            self.dr.update(odom.left_ticks, odom.right_ticks)
-            return True
-        s, count = self._suspect, 1
-        if s is not None and odom.tick > s[0]:
-            agrees = self.wheels.plausible(
-                odom.left_ticks - s[1], odom.right_ticks - s[2], odom.tick - s[0]
-            )
-            count = s[3] + 1 if agrees else 1
-        if count >= RESYNC:
-            self.resyncs += 1
-            self._suspect = None
-            log.warning("odometry jumped and stayed: encoders re-anchored at tick %d", odom.tick)
-            self.dr.reset(*self.dr.pose, odom.left_ticks, odom.right_ticks)
-            return True
-        self._suspect = (odom.tick, odom.left_ticks, odom.right_ticks, count)
-        limit = self.wheels.metres(odom.tick - self.tick)
-        self._refuse(
-            odom,
-            "implausible",
-            f"wheel jump of {d_left}/{d_right} ticks over {odom.tick - self.tick} ticks "
-            f"(limit {limit:.3f} m)",
-        )
-        return False
+    @property
+    def resyncs(self) -> int:
+        return self.odo.resyncs
 
     # --- output ------------------------------------------------------------------------------
     def lines_due(self, tick: int | None = None, t: float | None = None) -> MapLines | None:

@@ -12,9 +12,10 @@ import pytest
 from brooks.messages import MapLines, MapPoints, Odom, Pose, Sonar, WorldInfo
 from brooks.robots import PEOPLEBOT as M
 from brooks.ticks import TickGate
-from services.mapper.core import MAX_WAITING, RESYNC, Mapper, MapperOptions
+from services.mapper.core import MAX_WAITING, Mapper, MapperOptions
 from services.mapper.grid import OccupancyGrid
 from services.mapper.guard import MARGIN, WheelLimit
+from services.mapper.odometry import RESYNC
 from tests.unit.test_mapper_core import info
 
 PER_M = M.ticks_per_rev / (2 * math.pi * M.wheel_radius)
@@ -211,3 +212,23 @@ def test_sweeps_waiting_for_odometry_are_capped():
     assert mp.on_odom(odom(10, STEP * 10))[0].x == pytest.approx(
         START[0] + STEP * 10, abs=1e-5
     )  # still mapping
+
+
+def test_a_future_tick_believed_after_a_quiet_spell_does_not_freeze_the_mapper():
+    """The gate believes anything after a quiet second (a paused simulation): a forged future
+    odometry then wins, and the real run looks stale. RESYNC stale ticks in a row bring it back
+    to the dead reckoning from before the jump."""
+    now = [0.0]
+    mp, _ = mapper(gate=TickGate(clock=lambda: now[0]))
+    drive(mp, range(60))
+    now[0] += 5.0  # paused
+    assert mp.on_odom(odom(10**6, STEP * 59))  # believed: same encoders, no motion
+    now[0] += 0.1
+    for k in range(60, 60 + RESYNC - 1):  # resumed: the real ticks are refused as stale
+        assert mp.on_odom(odom(k, STEP * k)) == []
+    out = drive(mp, range(60 + RESYNC - 1, 80), first=0)
+    poses = [m for m in out if isinstance(m, Pose)]
+    assert poses[0].tick == 60 + RESYNC - 1 and poses[-1].tick == 79
+    assert poses[-1].x == pytest.approx(START[0] + STEP * 79, abs=1e-5)
+    assert mp.refused["stale"] == RESYNC - 1 and mp.resyncs == 1
+    assert any(isinstance(m, MapPoints) for m in out)  # sweeps pair again
