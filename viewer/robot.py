@@ -86,13 +86,14 @@ class RobotState:
         )
 
     def new_run(self) -> None:
-        """A reset or a simulator restart: forget everything about the old run but the model."""
+        """A reset or a simulator restart: forget the old run's pose, sonar, winner, command,
+        behaviour rows, trail and plots. The map stays: it is the mapper's to keep or restart
+        (it keeps it and goes on numbering batches; a batch numbered 0 starts the map over)."""
         self.truth = self.pose = self.sonar = self.status = None
         self.behaviours = {}
         self.trail.clear()
         self.plot.clear()
         self.last_sample_t = -math.inf
-        self.clear_map()
 
     def clear_map(self) -> None:
         self.points = []

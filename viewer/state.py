@@ -7,9 +7,10 @@ plots take a sample at most every ``SAMPLE_DT`` s of sim time.
 
 Runs: every tick-ordered message passes a ``brooks.ticks.TickGate`` (one per robot for Truth,
 Sonar, ArbiterStatus and Pose, one for Clock). A new epoch (a reset or a simulator restart)
-drops the robot's run state (pose, trail, plots, winner, command, behaviour rows, map) and the
+drops the robot's run state (pose, sonar, trail, plots, winner, command, behaviour rows) and the
 Clock's gate records the reset for the panel. Messages of another run or implausibly far ahead
-are counted and ignored. Map messages must carry the robot's current epoch.
+are counted and ignored. Map messages must carry the robot's current epoch; the map itself
+outlives a reset as the mapper's does (a batch numbered 0 starts it over).
 
 Bounds: robots are the ones ``WorldInfo`` lists (at most ``MAX_UNLISTED`` before it is known),
 at most ``MAX_BEHAVIOURS`` behaviour rows per robot, ``MAX_PENDING`` held map batches,

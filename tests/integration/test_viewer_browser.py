@@ -1,9 +1,11 @@
 """The dashboard in a real headless Chromium over a real stack (``brooks up`` on the test router).
 
-Opens the page, waits for the live winner in the behaviour panel, presses "kill wander" (the
-supervisor kills the process, the arbiter reports it dead, the panel shows it), pauses and
-resumes, swaps follow for cruise through the dropdowns, resets the simulation, downloads both map
-files, and checks a screenshot's pixels for the wall, robot and map-point colours.
+Opens the page, waits for the live winner in the behaviour panel and the supervisor's "all
+running" line, presses "kill wander" (the supervisor kills the process, the arbiter reports it
+dead, the panel shows it and names it among the services not running), pauses and resumes, swaps
+follow for cruise through the dropdowns, resets the simulation (the panel shows the reset line
+and a live winner of the new run, not the old one), downloads both map files, and checks a
+screenshot's pixels for the wall, robot and map-point colours.
 """
 
 from __future__ import annotations
@@ -79,6 +81,8 @@ def test_dashboard_shows_stack_kills_behaviour_and_draws(router, services, tmp_p
             page.wait_for_selector("text=/winner: (avoid|follow|wander)/", timeout=60_000)
             row = page.locator("tr", has_text="wander").first
             assert "alive" in row.inner_text()
+            # the supervisor's table, asked every 2 s: everything runs
+            page.wait_for_selector("text=/services: all \\d+ running/", timeout=30_000)
             # the map grows: at least some points
             page.wait_for_function(
                 "() => /map ([1-9][0-9]*) points/.test(document.body.innerText)", timeout=60_000
@@ -102,6 +106,9 @@ def test_dashboard_shows_stack_kills_behaviour_and_draws(router, services, tmp_p
                 timeout=20_000,
             )
             assert "kill wander: ok" in page.inner_text("body")
+            page.wait_for_selector(
+                "text=/services not running: wander \\(stopped\\)/", timeout=20_000
+            )
             # ... and `brooks ps` agrees
             rows = brooks_ps(router)
             assert rows["wander"][4] == "stopped", rows
@@ -132,6 +139,21 @@ def test_dashboard_shows_stack_kills_behaviour_and_draws(router, services, tmp_p
             page.get_by_role("button", name="reset sim").click()
             page.wait_for_selector("text=/sim reset: ok tick=0 /", timeout=10_000)
             page.wait_for_function(f"() => ({ticks_now})() < {before} - 50", timeout=10_000)
+            # the panel says so: "reset at 20:14:03: new run (epoch 77), tick 0 · 1 reset seen"
+            page.wait_for_selector(
+                "text=/reset at \\d\\d:\\d\\d:\\d\\d: new run \\(epoch \\d+\\), "
+                "tick \\d+ · 1 reset seen/",
+                timeout=10_000,
+            )
+            # ... and the winner shown is the new run's (its tick), not the old run's
+            winner_tick = (
+                "() => Number(/winner: \\S+ · tick (\\d+)/.exec(document.body.innerText)?.[1]"
+                " ?? -1)"
+            )
+            page.wait_for_function(
+                f"() => {{ const k = ({winner_tick})(); return k >= 0 && k < {before} - 50; }}",
+                timeout=10_000,
+            )
             # both map downloads
             with page.expect_download(timeout=30_000) as dl:
                 page.get_by_role("button", name="save map .map").click()

@@ -1,5 +1,5 @@
 """The dashboard's state across runs: a reset or a simulator restart (a new epoch) drops the old
-run's winner, command, behaviour rows, trail and map and is recorded for the panel; messages of
+run's winner, command, behaviour rows and trail (the map is the mapper's) and is recorded for the panel; messages of
 another run or far in the future are ignored and counted, and never freeze what is shown."""
 
 from __future__ import annotations
@@ -78,7 +78,7 @@ def state() -> StackState:
     return StackState(clock=lambda: 0.0, wall=lambda: WALL)
 
 
-def test_a_reset_drops_the_stale_winner_command_rows_trail_and_map_and_shows_the_reset():
+def test_a_reset_drops_the_stale_winner_command_rows_and_trail_and_shows_the_reset():
     s = state()
     run(s, E1, range(200))
     s.apply("k", MapLines(robot="r0", tick=199, t=19.9, lines=[0, 0, 1, 0], epoch=E1))
@@ -95,8 +95,7 @@ def test_a_reset_drops_the_stale_winner_command_rows_trail_and_map_and_shows_the
     r = snap.robots["r0"]
     assert r.status is None and r.behaviours == {} and r.pose is None
     assert list(r.trail) == [(0.0, 0.0)]  # the new run's first sample only
-    assert r.n_points == 0 and r.lines == [] and r.needs_snapshot
-    assert r.map_epoch > before.robots["r0"].map_epoch
+    assert r.n_points == 400 and r.lines  # the mapper keeps its map over a reset; so do we
     assert text.behaviour_text(r, snap.clock) == "**r0**: waiting for the arbiter"
     assert snap.resets == 1 and snap.last_reset.epoch == E2 and snap.last_reset.tick == 0
     at = time.strftime("%H:%M:%S", time.localtime(WALL))
@@ -107,8 +106,14 @@ def test_a_reset_drops_the_stale_winner_command_rows_trail_and_map_and_shows_the
     s.apply("k", status(200, E1))
     s.apply("k", MapPoints(robot="r0", tick=200, t=20.0, seq=200, xy=[9.0, 9.0], epoch=E1))
     r = s.snapshot().robots["r0"]
-    assert r.status is None and len(r.pending) == 0 and s.counts["old_run"] == 1
+    assert r.status is None and r.n_points == 400 and s.counts["old_run"] == 1
     assert s.counts["map_other_run"] == 1
+    # the new run's batches go on from the mapper's numbering; a batch 0 would start over
+    s.apply("k", MapPoints(robot="r0", tick=1, t=0.1, seq=200, xy=[5.0, 5.0], epoch=E2))
+    assert s.snapshot().robots["r0"].n_points == 402
+    s.apply("k", MapPoints(robot="r0", tick=2, t=0.2, seq=0, xy=[6.0, 6.0], epoch=E2))
+    r = s.snapshot().robots["r0"]
+    assert r.points[: r.n_points] == [6.0, 6.0] and r.map_epoch > before.robots["r0"].map_epoch
     # the new run's arbiter is shown at once
     s.apply("k", status(0, E2, winner="avoid", v=0.0))
     r = s.snapshot().robots["r0"]
@@ -125,7 +130,7 @@ def test_each_reset_and_a_simulator_restart_are_counted():
     assert snap.resets == 2 and snap.last_reset.epoch == E3
     assert "2 resets seen" in text.reset_text(snap)
     r = snap.robots["r0"]
-    assert r.status.tick == 4 and r.status.epoch == E3 and r.n_points == 10
+    assert r.status.tick == 4 and r.status.epoch == E3 and r.n_points == 10  # each run from 0
 
 
 def test_far_future_ticks_are_ignored_and_freeze_nothing():
