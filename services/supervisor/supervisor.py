@@ -192,8 +192,8 @@ class Supervisor:
         old = self._slot(name)
         if old.spec.kind != "behaviour":
             raise ValueError(f"{name} is not a behaviour")
-        check_name(impl, "behaviour")
         check_registered(impl)
+        check_name(impl, "behaviour")
         robot = old.spec.robot
         old_name = old.spec.args[old.spec.args.index("--name") + 1]
         if old_name in self._required(robot):

@@ -265,9 +265,13 @@ def registered() -> list[str]:
 
 
 def check_registered(impl: str) -> None:
+    """ValueError unless ``impl`` is a registered behaviour (a short message whatever it is)."""
     names = registered()
     if impl not in names:
-        raise ValueError(f"{impl!r} is not a registered behaviour; registered: {', '.join(names)}")
+        shown = clip(impl, 64)
+        raise ValueError(
+            clip(f"{shown!r} is not a registered behaviour; registered: {', '.join(names)}")
+        )
 
 
 def default_priority(impl: str) -> int:
