@@ -182,6 +182,38 @@ def test_lockstep_reset_while_paused_publishes_tick_0_and_stays_paused(router, c
     token.undeclare()
 
 
+@pytest.mark.timeout(90)
+def test_realtime_reset_never_drives_on_the_old_runs_commands(router, client, services):
+    start_sim(services, router, client, "--map", "arena", "--speed", "2")
+    w = Watcher(client, router.keys)
+    wait_for(lambda: w.latest(), what="truth")
+    pub = bus.publisher(client, router.keys.cmd("r0"))
+    for _ in range(10):
+        bus.put(pub, cmd(w.latest(), 0.5))
+        time.sleep(0.05)
+    driving = wait_for(lambda: (t := w.latest()) and t.v > 0.1 and t, what="driving")
+    old = driving.epoch
+    assert control(client, router, "reset").ok
+    zero = wait_for(
+        lambda: next((t for t in w.poll().truth.values() if t.epoch != old), None),
+        what="the new epoch",
+    )
+    assert zero.tick == 0 and (zero.x, zero.y, zero.v) == pytest.approx((*HOME, 0.0))
+    for _ in range(20):  # a controller that has not seen the reset goes on answering the old run
+        last = w.latest()
+        bus.put(pub, cmd(last, 0.5, epoch=old, tick=max(last.tick, driving.tick)))
+        time.sleep(0.05)
+    time.sleep(0.3)
+    tr = w.latest()
+    assert tr.epoch == zero.epoch and tr.tick > 5
+    assert (tr.x, tr.y, tr.v) == pytest.approx((*HOME, 0.0))  # never moved on them
+    assert int(status(client, router)["stale"]) >= 20
+    for _ in range(10):  # the new run's commands drive
+        bus.put(pub, cmd(w.latest(), 0.5))
+        time.sleep(0.05)
+    wait_for(lambda: w.latest().x > HOME[0] + 0.02, what="driving in the new run")
+
+
 HOSTILE = {
     "type tag of 5,000 characters": msgpack.packb({"type": "S" * 5000, "op": "status"}),
     "op of 4,000 characters": msgpack.packb({"type": "SimControl", "op": "o" * 4000}),
