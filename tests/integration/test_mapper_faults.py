@@ -135,58 +135,70 @@ def rss_kb(pid: int) -> int:
         return int(re.search(r"VmRSS:\s+(\d+) kB", f.read()).group(1))
 
 
+def attack(odom_pub, sonar_pub, last: Odom) -> None:
+    """A far-future Odom, four +-200 m wheel jumps at the next ticks and 5,000 future-tick sweeps,
+    all of ``last``'s run. The mapper's gate believes anything after a second with nothing
+    admitted (a paused simulation); a repeat of the real ``last`` (refused as a duplicate, but
+    admitted by the gate) before each part keeps it on the real run: 21 repeats in all."""
+
+    def forged(tick, jump=0.0):
+        extra = round(jump * 10_000)  # ticks: more than any robot's ticks per metre
+        return Odom(
+            "r0", tick, tick * 0.1, 6.0, 3.35, 0.0, 0.0, 0.0,
+            last.left_ticks + extra, last.right_ticks - extra, False, last.epoch,
+        )  # fmt: skip
+
+    bus.put(odom_pub, last)
+    bus.put(odom_pub, forged(last.tick + 10**6))
+    for k, jump in enumerate((200.0, -200.0, 200.0, -200.0)):
+        bus.put(odom_pub, forged(last.tick + 1 + k, jump))
+    ranges = [0.5] * 16
+    for k in range(5000):
+        if k % 250 == 0:
+            bus.put(odom_pub, last)
+        bus.put(sonar_pub, Sonar("r0", last.tick + 10**6 + k, 0.0, ranges, 5.0, last.epoch))
+
+
 @pytest.mark.timeout(240)
 def test_hostile_odometry_and_sonar_neither_move_nor_grow_the_mapper(services, router, client):
+    """Two rounds of ``attack``, each between two real ticks of a paused lock-step run and
+    followed by 100 real ticks. RSS is compared after round 1 and after round 2: a transient
+    peak (the inbox queue holding a burst) is reused, a leak would grow again."""
     mapper, driver = start_stack(services, router, client)
     keys = router.keys
     odoms = bus.Inbox(Odom, name="odoms")
     sub = client.declare_subscriber(keys.odom("r0"), odoms)
+    odom_pub = bus.publisher(client, keys.odom("r0"))
+    sonar_pub = bus.publisher(client, keys.sonar("r0"))
+    rss, attacked = [], []
     try:
         sim(client, router, "resume")
         wait_for(lambda: max(driver.truth, default=0) > 150, timeout=60, what="tick 150")
-        sim(client, router, "pause")  # the attack lands between two known ticks
-        time.sleep(0.2)
-        last = odoms.drain()[-1][1]
-        wait_for(
-            lambda: (driver.pump(), max(driver.pose, default=-1) >= last.tick)[1],
-            timeout=60,
-            what="the mapper to catch up",
-        )
-        rss0 = rss_kb(mapper.pid)
-        odom_pub = bus.publisher(client, keys.odom("r0"))
-        sonar_pub = bus.publisher(client, keys.sonar("r0"))
-
-        def forged(tick, jump=0.0):
-            per_m = 1000 / 0.1  # far more than any robot's ticks per metre: a jump of >= jump m
-            extra = round(jump * per_m)
-            return Odom(
-                "r0", tick, tick * 0.1, 6.0, 3.35, 0.0, 0.0, 0.0,
-                last.left_ticks + extra, last.right_ticks - extra, False, last.epoch,
-            )  # fmt: skip
-
-        # The mapper's gate believes anything after a second with nothing admitted (a paused
-        # simulation); a repeat of the real last odometry (refused as a duplicate, but admitted
-        # by the gate) before each part of the attack keeps it on the real run.
-        bus.put(odom_pub, last)
-        bus.put(odom_pub, forged(last.tick + 10**6))
-        for k, jump in enumerate((200.0, -200.0, 200.0, -200.0)):
-            bus.put(odom_pub, forged(last.tick + 1 + k, jump))
-        ranges = [0.5] * 16
-        for k in range(5000):
-            if k % 250 == 0:
-                bus.put(odom_pub, last)
-            bus.put(sonar_pub, Sonar("r0", last.tick + 10**6 + k, 0.0, ranges, 5.0, last.epoch))
-        sim(client, router, "resume")
-        wait_for(
-            lambda: (driver.pump(), max(driver.pose, default=-1) >= last.tick + 100)[1],
-            timeout=60,
-            what="100 more poses",
-        )
-        rss1 = rss_kb(mapper.pid)
+        for _ in range(2):
+            sim(client, router, "pause")  # the attack lands between two known ticks
+            time.sleep(0.2)
+            last = odoms.drain()[-1][1]
+            wait_for(
+                lambda last=last: (driver.pump(), max(driver.pose, default=-1) >= last.tick)[1],
+                timeout=60,
+                what="the mapper to catch up",
+            )
+            rss.append(rss_kb(mapper.pid))
+            attack(odom_pub, sonar_pub, last)
+            attacked.append(last.tick)
+            sim(client, router, "resume")
+            wait_for(
+                lambda last=last: (driver.pump(), max(driver.pose, default=-1) >= last.tick + 100)[
+                    1
+                ],
+                timeout=60,
+                what="100 more poses",
+            )
+        rss.append(rss_kb(mapper.pid))
     finally:
         driver.close()
         sub.undeclare()
-    ticks = sorted(t for t in driver.pose if t >= last.tick - 5)
+    ticks = sorted(t for t in driver.pose if t >= attacked[0] - 5)
     assert ticks == list(range(ticks[0], ticks[-1] + 1))  # a pose every tick, none forged
     steps = [
         math.hypot(driver.pose[b].x - driver.pose[a].x, driver.pose[b].y - driver.pose[a].y)
@@ -196,12 +208,54 @@ def test_hostile_odometry_and_sonar_neither_move_nor_grow_the_mapper(services, r
     truth = driver.truth[ticks[-1]]
     pose = driver.pose[ticks[-1]]
     assert math.hypot(pose.x - truth.x, pose.y - truth.y) < 0.2
-    print(f"mapper RSS {rss0} kB -> {rss1} kB across the attack and 100 ticks")
-    assert rss1 - rss0 < 8_000  # kB; found: +14 MB for the sweeps, +110 MB for the grid
+    print(f"mapper RSS {rss[0]} -> {rss[1]} (round 1) -> {rss[2]} kB (round 2)")
+    assert rss[2] - rss[1] < 6_000  # kB, measured -0.1 to +2.1 MB; found: +14 MB per 5,000 sweeps
+    assert rss[1] - rss[0] < 20_000  # the first burst, measured +0.9 to +7.7 MB; found: +110 MB
     mapper.stop()
     log = mapper.log_text()
     m = re.search(r"grid (\d+)x(\d+) cells", log)
-    assert m and int(m.group(1)) * int(m.group(2)) < 500_000, m  # octagon: 12 m, ~360x360
+    assert m and int(m.group(1)) * int(m.group(2)) < 500_000, m  # octagon: 12 m, ~440x440
     print(re.search(r"mapper stopping: .*", log).group(0))
-    assert "ahead 5001" in log and "implausible 4" in log and "duplicate 21" in log, log[-2000:]
+    assert "(ahead 10002, duplicate 42, implausible 8)" in log, log[-2000:]
     assert "rejected message #1 on" in log  # the Inbox logs the refusals (clipped)
+
+
+@pytest.mark.timeout(240)
+def test_a_reset_restarts_dead_reckoning_and_keeps_the_map(services, router, client):
+    """The landed main dropped every tick at or below the last one after a reset; now the new
+    epoch is a new run: the pose is the start pose at the new tick 0, poses and batches carry
+    the new epoch, the map keeps its points and goes on numbering batches."""
+    mapper, driver = start_stack(services, router, client)
+    try:
+        sim(client, router, "resume")
+        wait_for(lambda: len(published(driver)) >= 2 * 200, timeout=120, what="200 points")
+        sim(client, router, "pause")
+        time.sleep(0.2)
+        end = max(driver.truth)
+        wait_for(
+            lambda: (driver.pump(), max(driver.pose, default=-1) >= end)[1],
+            timeout=60,
+            what="the mapper to catch up",
+        )
+        old = driver.pose[end]
+        held = snapshot(client, router.keys)
+        last_seq = driver.points[-1].seq
+        driver.pose.clear()
+        sim(client, router, "reset")
+        sim(client, router, "resume")
+        wait_for(
+            lambda: (driver.pump(), 100 in driver.pose and driver.pose[100].epoch != old.epoch)[1],
+            timeout=60,
+            what="100 poses of the new run",
+        )
+        first = driver.pose[0]
+        new = [b for b in driver.points if b.seq > last_seq]
+        after = snapshot(client, router.keys)
+    finally:
+        driver.close()
+    assert first.epoch != old.epoch and (first.x, first.y) == pytest.approx((6.0, 3.35), abs=0.01)
+    ticks = sorted(t for t, p in driver.pose.items() if p.epoch == first.epoch)
+    assert ticks[:101] == list(range(101))  # a pose every tick from the new tick 0
+    assert new and new[0].seq == last_seq + 1 and all(b.epoch == first.epoch for b in new)
+    assert after.xy[: len(held.xy)] == held.xy and after.epoch == first.epoch
+    assert "new run (epoch" in mapper.log_text()
