@@ -5,12 +5,16 @@ thread, under one lock); the render loop reads copies with ``snapshot()``. Fast 
 are sampled, not replayed: only the newest pose, sonar and status are kept, the trail and the
 plots take a sample at most every ``SAMPLE_DT`` s of sim time.
 
-Runs: every tick-ordered message passes a ``brooks.ticks.TickGate`` (one per robot for Truth,
-Sonar, ArbiterStatus and Pose, one for Clock). A new epoch (a reset or a simulator restart)
-drops the robot's run state (pose, sonar, trail, plots, winner, command, behaviour rows) and the
-Clock's gate records the reset for the panel. Messages of another run or implausibly far ahead
-are counted and ignored. Map messages must carry the robot's current epoch; the map itself
-outlives a reset as the mapper's does (a batch numbered 0 starts it over).
+Runs: every tick-ordered message is judged by a ``brooks.ticks.TickGate`` (one per robot for
+Truth, Sonar, ArbiterStatus and Pose, one for Clock). The simulator's own streams (Truth, Sonar)
+lead: they pass ``admit`` and may start a run. The arbiter's status and the mapper's pose follow:
+they count only with the epoch the robot's gate holds and a tick at most ``AHEAD`` past its
+newest, so a service that does not copy the epoch (or a forger) cannot flip the run back and
+forth. A new epoch (a reset or a simulator restart) drops the robot's run state (pose, sonar,
+trail, plots, winner, command, behaviour rows) and the Clock's gate records the reset for the
+panel. Messages of another run or implausibly far ahead are counted and ignored. Map messages
+must carry the robot's current epoch; the map itself outlives a reset as the mapper's does (a
+batch numbered 0 starts it over).
 
 Bounds: robots are the ones ``WorldInfo`` lists (at most ``MAX_UNLISTED`` before it is known),
 at most ``MAX_BEHAVIOURS`` behaviour rows per robot, ``MAX_PENDING`` held map batches,
@@ -41,7 +45,7 @@ from brooks.messages import (
     Truth,
     WorldInfo,
 )
-from brooks.ticks import AHEAD_, NEW, OLD, TickGate
+from brooks.ticks import AHEAD_, NEW, OK, OLD, TickGate
 from viewer.robot import (  # noqa: F401 (the names the dashboard's users import from here)
     FOLLOW_RANGE,
     FOLLOW_SETPOINT,
@@ -202,12 +206,26 @@ class StackState:
         r = self.robot(msg.robot)
         if r is None:
             return
-        verdict = self._judge(self.gates[msg.robot], msg)
+        gate = self.gates[msg.robot]
+        if isinstance(msg, Truth | Sonar):
+            verdict = self._judge(gate, msg)
+        else:
+            verdict = self._follow(gate, msg)
         if verdict == OLD or verdict == AHEAD_:
             return
         if verdict == NEW:
             r.new_run()
         r.apply(msg, self.counts)
+
+    def _follow(self, gate: TickGate, msg) -> str:
+        """OK for a status or pose of the gate's run and not far past its newest tick."""
+        if msg.epoch != gate.epoch:
+            self.counts["old_run" if gate.epoch is not None else "before_run"] += 1
+            return OLD
+        if msg.tick > gate.tick + gate.ahead:
+            self.counts["far_ahead"] += 1
+            return AHEAD_
+        return OK
 
     def _world(self, msg: WorldInfo) -> None:
         self.world = msg

@@ -59,6 +59,7 @@ def world(robots) -> WorldInfo:
 
 def test_a_status_with_a_thousand_behaviours_keeps_the_32_highest_priorities():
     s = st.StackState()
+    s.apply("k", truth("r0"))  # the run the status belongs to
     s.apply("k", status([row(f"b{i:04d}", i) for i in range(1000)]))
     b = s.snapshot().robots["r0"].behaviours
     assert len(b) == MAX_BEHAVIOURS == 32
@@ -69,6 +70,7 @@ def test_a_status_with_a_thousand_behaviours_keeps_the_32_highest_priorities():
 def test_thousands_of_names_over_time_never_hold_more_than_32_rows():
     s = st.StackState()
     for k in range(3000):  # a new name every tick, as a flood of desires would make the arbiter
+        s.apply("k", truth("r0", tick=k))
         s.apply("k", status([row("avoid", 70), row(f"x{k}", 10)], tick=k))
     b = s.snapshot().robots["r0"].behaviours
     assert len(b) == 32 and b["avoid"]["alive"] and b["x2999"]["alive"]
@@ -79,6 +81,7 @@ def test_long_and_markup_names_are_clipped_and_escaped_in_the_panel():
     s = st.StackState()
     long = "r" * 4000
     rows = [row(long, 70, required=True), row("a|b*c", 60), row("<img src=x>", 50)]
+    s.apply("k", truth("r0"))
     s.apply("k", status(rows, winner=long, missing=[long] * 500))
     r = s.snapshot().robots["r0"]
     panel = text.behaviour_text(r)

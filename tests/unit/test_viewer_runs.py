@@ -1,6 +1,7 @@
 """The dashboard's state across runs: a reset or a simulator restart (a new epoch) drops the old
-run's winner, command, behaviour rows and trail (the map is the mapper's) and is recorded for the panel; messages of
-another run or far in the future are ignored and counted, and never freeze what is shown."""
+run's winner, command, behaviour rows and trail (the map is the mapper's) and is recorded for
+the panel; messages of another run or far in the future are ignored and counted, and never
+freeze what is shown; only the simulator's streams start a run."""
 
 from __future__ import annotations
 
@@ -176,3 +177,17 @@ def test_after_a_quiet_second_a_running_simulation_is_found_again():
     snap = s.snapshot()
     assert snap.clock.epoch == E2 and snap.clock.tick == 3001 and snap.resets == 1
     assert snap.robots["r0"].status.tick == 3001
+
+
+def test_a_status_or_pose_cannot_start_a_run_the_simulator_has_not():
+    s = state()
+    s.apply("k", status(1, E1))  # before any sensor message: no run to belong to
+    assert s.snapshot().robots["r0"].status is None and s.counts["before_run"] == 1
+    run(s, E1, range(100))
+    s.apply("k", status(10, 0, winner="wander"))  # an arbiter that does not copy the epoch
+    s.apply("k", Pose(robot="r0", tick=10, t=1.0, x=5, y=5, theta=0, epoch=E2))
+    s.apply("k", status(99 + 51, E1, winner="wander"))  # the run's epoch, too far ahead
+    r = s.snapshot().robots["r0"]
+    assert r.status.winner == "follow" and r.status.tick == 99 and r.pose.x == 0
+    assert r.truth.epoch == E1 and len(r.trail) > 1  # the run was not flipped
+    assert s.counts["old_run"] == 2 and s.counts["far_ahead"] == 1

@@ -124,6 +124,7 @@ def test_behaviour_missing_from_status_is_marked_dead():
             robot="r0", tick=1, t=0.1, winner=names[0][0], behaviours=rows, cmd=cmd
         )
 
+    s.apply("k", truth(1))  # the run the statuses belong to
     s.apply("k", status([("avoid", 70), ("wander", 50)]))
     s.apply("k", status([("avoid", 70)]))
     b = s.snapshot().robots["r0"].behaviours
