@@ -18,11 +18,14 @@ from brooks import bus
 from brooks.keys import Keys
 from brooks.mapfile import MapData, format_map
 from brooks.messages import Reply, SimControl, SupervisorReply, SupervisorRequest
+from viewer.text import cell
 
 log = logging.getLogger("brooks.viewer")
 
 TIMEOUT = 2.0
 """s to wait for a supervisor or simulator answer."""
+MESSAGE = 200
+"""Characters of an answer's message shown to the user (clipped, markdown escaped)."""
 
 
 def registered_behaviours() -> list[str]:
@@ -61,7 +64,7 @@ class Actions:
         if not replies:
             return f"sim {op}: no simulator answered"
         r = replies[0]
-        return f"sim {op}: {'ok' if r.ok else 'refused'} {r.message}".strip()
+        return f"sim {op}: {'ok' if r.ok else 'refused'} {cell(r.message, MESSAGE)}".strip()
 
     def supervise(self, op: str, name: str = "", impl: str = "") -> SupervisorReply | None:
         """One supervisor request; None when no supervisor answers."""
@@ -92,7 +95,8 @@ class Actions:
         reply = self.supervise(op, name, impl)
         if reply is None:
             return f"{op} {behaviour}: no supervisor answered"
-        return f"{op} {name}: {'ok' if reply.ok else 'refused'} {reply.message}".strip()
+        answer = cell(reply.message, MESSAGE)
+        return f"{op} {cell(name)}: {'ok' if reply.ok else 'refused'} {answer}".strip()
 
 
 def map_data(name: str, points: list[float], lines: list[float]) -> MapData:

@@ -16,6 +16,7 @@ from brooks.messages import (
     BehaviourStatus,
     Clock,
     Command,
+    Reply,
     ServiceInfo,
     SupervisorReply,
     Truth,
@@ -23,6 +24,7 @@ from brooks.messages import (
 )
 from tests.conftest import wait_for
 from viewer import text
+from viewer.actions import Actions
 from viewer.feed import Feed
 from viewer.state import MAX_SERVICES, StackState
 
@@ -147,3 +149,23 @@ def test_hostile_messages_are_refused_or_bounded_and_the_live_run_still_shows(ro
     assert "...(4000 chars)" in text.behaviour_text(r)
     assert "and 56 more" in text.health_text(snap)  # 8 named of the 64 kept
     assert feed.dropped == 0
+
+
+@pytest.mark.timeout(60)
+def test_a_long_or_markup_answer_to_a_button_is_clipped_for_the_panel(router, client):
+    keys = router.keys
+    long = "<b>" + "|x_" * 1300  # 3903 characters, within the codec's 4096
+    served = [
+        bus.serve(client, keys.supervisor(), lambda _r: SupervisorReply(ok=False, message=long)),
+        bus.serve(client, keys.sim_control(), lambda _r: Reply(ok=False, message=long)),
+    ]
+    try:
+        with bus.open_session(router.bus) as session:
+            acts = Actions(session, keys)
+            answers = [acts.behaviour("kill", "wander"), acts.sim("reset")]
+    finally:
+        for s in served:
+            s.undeclare()
+    for shown in answers:
+        assert "refused" in shown and "...(3903 chars)" in shown, shown
+        assert len(shown) < 400 and "<b>" not in shown and "\\<b\\>" in shown
