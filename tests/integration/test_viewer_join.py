@@ -93,3 +93,34 @@ def test_feed_joining_late_gets_world_info_and_the_whole_map(router, services, c
     assert len(snap.robots["r0"].info.sonar_x) == 16
     assert snap.robots["r0"].map_seq >= first.seq
     assert state.counts["bad_reply"] == 0
+
+
+@pytest.mark.timeout(60)
+def test_a_render_that_fails_every_frame_is_logged_a_few_times_and_survived(router, caplog):
+    from viewer.app import Viewer, ViewerOptions
+
+    with bus.open_session(router.bus) as session:
+        viewer = Viewer(session, router.bus, ViewerOptions(port=0, rate=50.0))
+        calls = []
+
+        def broken(snap):
+            calls.append(snap.version)
+            raise ValueError("a drawing bug")
+
+        viewer.scene.update = broken
+        stop = threading.Event()
+        loop = threading.Thread(target=viewer.run, args=(stop,), daemon=True)
+        loop.start()
+        try:
+            for k in range(200):  # every message is a new version: a render each frame
+                viewer.state.apply("k", MapSnapshot(robot="r0", tick=k, seq=k, xy=[], lines=[]))
+                time.sleep(0.01)
+            wait_for(lambda: viewer.render_failures >= 20, what="twenty failed renders")
+            assert loop.is_alive()
+        finally:
+            stop.set()
+            loop.join(5)
+            viewer.close()
+    logged = [r for r in caplog.records if "render failed" in r.getMessage()]
+    assert 1 <= len(logged) <= 5 + viewer.render_failures // 100
+    assert len(calls) == viewer.render_failures
