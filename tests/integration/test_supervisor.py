@@ -342,3 +342,34 @@ def test_ps_shows_stalled_and_silent(router, services, tmp_path):
         finally:
             sup.stop.set()
             runner.join(30)
+
+
+@pytest.mark.timeout(120)
+def test_mapper_store_is_new_per_stack_and_kept_on_restart(router, tmp_path):
+    """start_all deletes ``<log_dir>/<mapper>.map`` (a new stack is a new map); a restart keeps
+    it. Each mapper is told its file with ``--store``."""
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    table = [
+        ServiceSpec("mapper", "mapper", ("mapper", "--robot", "r0"), "r0"),
+        ServiceSpec("mapper.r1", "mapper", ("mapper", "--robot", "r1"), "r1"),
+    ]
+    for name in ("mapper", "mapper.r1"):
+        (logs / f"{name}.map").write_bytes(b"an old stack's map")
+    sup = Supervisor(router.bus, table, logs)
+    with bus.open_session(router.bus) as session:
+        runner = threading.Thread(target=sup.run, args=(session,), daemon=True)
+        runner.start()
+        try:
+            rows = wait_for(lambda: all(r.pid for r in sup.table()) and sup.table(), 30)
+            assert not (logs / "mapper.map").exists() and not (logs / "mapper.r1.map").exists()
+            for row in rows:
+                argv = Path(f"/proc/{row.pid}/cmdline").read_bytes().decode().split("\0")
+                assert argv[argv.index("--store") + 1] == str(logs / f"{row.name}.map")
+            (logs / "mapper.map").write_bytes(b"this stack's map")
+            reply = sup.handle(SupervisorRequest(op="restart", name="mapper"))
+            assert reply.ok, reply.message
+            assert (logs / "mapper.map").read_bytes() == b"this stack's map"
+        finally:
+            sup.stop.set()
+            runner.join(30)
