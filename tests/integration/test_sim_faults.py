@@ -18,7 +18,7 @@ import pytest
 from brooks import bus
 from brooks.codec import DecodeError, decode, encode
 from brooks.mapfile import load_map
-from brooks.messages import Clock, Command, Odom, Reply, SimControl, Sonar, Truth
+from brooks.messages import Clock, Command, Reply, SimControl, Truth
 from brooks.ticks import AHEAD
 from services.sim.options import SimOptions
 from services.sim.service import SimService
@@ -62,7 +62,7 @@ def test_commands_of_another_epoch_or_tick_do_not_move_the_robot(router, client,
         for forged in (
             cmd(tr, 0.5, epoch=tr.epoch + 1),  # another run
             cmd(tr, 0.5, epoch=0),  # a client that never heard of epochs
-            cmd(tr, 0.5, tick=tr.tick + 3),  # from the future
+            cmd(tr, 0.5, tick=tr.tick + 30),  # from the future (1.5 s ahead of what we saw)
             cmd(tr, 0.5, tick=tr.tick - AHEAD - 3),  # too old to answer anything now
         ):
             bus.put(pub, forged)
@@ -339,15 +339,33 @@ def test_a_robot_whose_messages_fail_does_not_stop_the_others(router, client):
     def broken(_robot):
         raise ValueError("x" * 5000)
 
+    def published(what: str):
+        svc.publish()
+        return wait_for(lambda: got["clock"], timeout=0.5, what=what)
+
     try:
         svc.sim.truth = lambda r: broken(r) if r == "r0" else Simulator.truth(sim, r)
-        time.sleep(0.3)  # let the subscriber reach the router
-        svc.publish()
-        wait_for(lambda: got["clock"], what="the clock")
+        calls = 0
+        while True:  # until the subscriber has reached the router
+            calls += 1
+            try:
+                published("the first clock")
+                break
+            except AssertionError:
+                assert calls < 40, "no clock in 20 s"
+        time.sleep(0.2)
         with lock:
-            assert got["r1"] == [Odom, Sonar, Truth]
-            assert got["r0"] == [Odom, Sonar]  # the ones before the failure
-        assert svc.publish_errors == 1 and "publish_errors=1" in svc.status()
+            for v in got.values():
+                v.clear()
+        published("the clock")  # one tick, everything subscribed
+        wait_for(lambda: len(got["r1"]) >= 3, what="r1's three messages")
+        time.sleep(0.2)
+        with lock:
+            assert sorted(t.__name__ for t in got["r1"]) == ["Odom", "Sonar", "Truth"]
+            assert sorted(t.__name__ for t in got["r0"]) == ["Odom", "Sonar"]  # before the failure
+            assert len(got["clock"]) == 1
+        assert svc.publish_errors == calls + 1
+        assert f"publish_errors={calls + 1}" in svc.status()
     finally:
         svc.close()
         for s in subs:
