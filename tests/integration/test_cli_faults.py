@@ -58,6 +58,14 @@ def test_no_stack_on_the_default_endpoint_answers_too(startup_s):
     assert took - startup_s < ANSWER_S
 
 
+def test_a_router_without_a_supervisor_answers_too(router, startup_s):
+    """A router is up (zenohd, another namespace's stack) but nothing serves this namespace."""
+    out, took = brooks("ps", *router.bus.to_args())
+    assert out.returncode == 1, out
+    assert f"no supervisor answered on {router.keys.supervisor()}" in out.stderr
+    assert took - startup_s < ANSWER_S
+
+
 @pytest.mark.timeout(60)
 def test_ctrl_c_while_waiting_for_a_reply_exits_130(router):
     """A supervisor that never answers (a queryable holding the query): SIGINT ends the wait."""
