@@ -7,6 +7,7 @@ import logging
 import signal
 import sys
 import threading
+from dataclasses import replace
 from pathlib import Path
 
 from brooks import bus
@@ -18,6 +19,9 @@ from services.supervisor.supervisor import Supervisor
 from services.supervisor.table import DEFAULT_BEHAVIOURS, StackOptions, build_table
 
 log = logging.getLogger("brooks.up")
+
+CONNECT_TIMEOUT_S = 5.0
+"""s the supervisor's own session waits for the router (its children keep trying for ever)."""
 
 
 def main(
@@ -40,15 +44,26 @@ def main(
             return 1
         client = bus.client_bus(port, namespace)
         log.info("embedded Zenoh router on tcp/127.0.0.1:%d", port)
-    hint = later_commands_hint(client, None if connect else port)
-    if hint:
-        print(hint, flush=True)
     table = build_table(opts)
     sup = Supervisor(client, table, log_dir)
     if stop is not None:
         threading.Thread(target=lambda: (stop.wait(), sup.stop.set()), daemon=True).start()
     try:
-        with bus.open_session(client) as session:
+        try:  # a bounded wait, so a missing --connect router is reported, and Ctrl-C works
+            session = bus.open_session(replace(client, connect_timeout=CONNECT_TIMEOUT_S))
+        except Exception:  # zenoh.ZError: nothing answered there in time
+            where = ", ".join(client.connect)
+            print(
+                f"brooks up: no Zenoh router reachable at {where} within "
+                f"{CONNECT_TIMEOUT_S:.0f} s; start one, or leave out --connect to embed one",
+                file=sys.stderr,
+                flush=True,
+            )
+            return 1
+        hint = later_commands_hint(client, None if connect else port)
+        if hint:
+            print(hint, flush=True)
+        with session:
 
             def ready(_sup):
                 if opts.viewer:

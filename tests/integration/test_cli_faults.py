@@ -113,6 +113,19 @@ def test_up_on_a_busy_port_says_so_in_one_line(router, tmp_path):
     assert not (tmp_path / "logs").exists()  # nothing was started
 
 
+def test_up_connect_to_no_router_says_so(tmp_path):
+    """``brooks up --connect`` to an endpoint nothing listens on: one line, exit 1 (it used
+    to wait for ever, deaf to Ctrl-C)."""
+    port = free_port()
+    out, took = brooks(
+        "up", "--connect", f"tcp/127.0.0.1:{port}", "--no-viewer", "--log-dir", str(tmp_path)
+    )
+    assert out.returncode == 1 and out.stdout == ""
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and f"tcp/127.0.0.1:{port}" in lines[0] and "--connect" in lines[0]
+    assert took < 30
+
+
 @pytest.mark.parametrize("cmd", ["ps", "kill", "start", "restart", "swap", "down"])
 def test_help_names_the_command(cmd):
     out, _ = brooks(cmd, "--help")
