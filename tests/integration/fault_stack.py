@@ -268,8 +268,9 @@ def assert_ramp_down(truth: list[Truth], k0: int, v0: float, w0: float, k_rest: 
 
 
 def speeds_at(truth: list[Truth], k: int) -> tuple[float, float]:
-    """The largest |v|, |w| over the 3 ticks up to ``k`` (the speed a ramp starts from)."""
-    near = [t for t in truth if k - 2 <= t.tick <= k] or truth[:1]
+    """The largest |v|, |w| over ticks k - 2 .. k + 2: the speed a ramp from ``k`` starts from
+    (the robot may still speed up for the 2 ticks the envelope leaves it)."""
+    near = [t for t in truth if k - 2 <= t.tick <= k + 2] or truth[:1]
     return max(abs(t.v) for t in near), max(abs(t.w) for t in near)
 
 

@@ -163,22 +163,23 @@ def test_arbiter_lost_watchdog_stops_the_robot(stack, sig):
         k_cont, resumed = pause(s, "arbiter", k_sig)
     else:
         restarted(s, "arbiter", row.restarts, row.pid)
-        resumed = time.monotonic()
-        k_cont = s.tick()
+        k_cont, resumed = k_sig, at
     with s.tape.lock:  # the newest command that reached the simulator before the signal
-        c = max(m.tick for t_at, m in s.tape.items["cmd"] if since <= t_at < at + 0.2)
+        c = max(m.tick for t_at, m in s.tape.items["cmd"] if t_at < at + 0.2)
     wait_for(
-        lambda: s.tape.get("cmd", resumed, k_cont),
+        lambda: s.tape.get("cmd", resumed, c + 1),
         30,
         what=f"commands after the arbiter came back\n{s.logs(('arbiter',))}",
     )
-    k_back = s.tape.get("cmd", resumed, k_cont)[0].tick
-    s.wait_tick(k_back + 20)
-    assert k_cont - c > WATCHDOG_STOP_TICKS, f"outage ticks {c}-{k_cont}: too short to judge"
-    truth = s.tape.get("truth", since, c, k_cont)
+    # SIGSTOP: nothing can drive before SIGCONT; SIGKILL: before the new arbiter's first command
+    k_end = k_cont if sig == signal.SIGSTOP else s.tape.get("cmd", resumed, c + 1)[0].tick
+    if sig == signal.SIGSTOP:
+        assert k_end - c > WATCHDOG_STOP_TICKS, f"outage ticks {c}-{k_end}: too short to judge"
+    truth = s.tape.get("truth", since, c, k_end)
     v0, w0 = speeds_at(truth, c + WATCHDOG_TICKS)
     assert_ramp_down(truth, c + WATCHDOG_TICKS, v0, w0, c + WATCHDOG_STOP_TICKS)
-    assert_every_tick_commanded(s, since, k_back, k_back + 20)
+    k_back = s.tape.get("cmd", resumed, k_end)[0].tick
+    assert_every_tick_commanded(s, resumed, k_back, k_back + 20)
     assert_no_collision(s, since)
     check_deferred(s)
 
@@ -222,32 +223,37 @@ def test_passive_service_lost_robot_drives_on(stack, name, sig):
 
 @pytest.mark.timeout(120)
 def test_sim_sigstop_time_stands_still_then_control_resumes(stack):
-    """A stopped simulator is a stopped world: after SIGCONT its next tick follows the last one
-    (no burst to catch up, same epoch, the robot where it was) and is commanded within
-    SLACK_TICKS ticks, every tick after it too."""
+    """A stopped simulator is a stopped world: no tick while stopped; after SIGCONT the ticks
+    go on from the last one (same epoch, the robot where it was, paced: no burst to catch up),
+    the first is commanded within SLACK_TICKS ticks and every tick after it too."""
     s = stack
     healthy(s)
     since = time.monotonic()
-    k_sig, _ = s.signal("sim", signal.SIGSTOP)
-    before = s.tape.newest("truth")
+    s.signal("sim", signal.SIGSTOP)
     seen = wait_until(lambda: getattr(s.table().get("sim"), "state", "") == "stalled", STOP_S)
     if not seen:
         s.deferred.append(f"the supervisor's table did not show sim stalled: {s.table()['sim']}")
     time.sleep(max(0.0, since + STOP_S - time.monotonic()))
-    stopped = s.tape.get("truth", since + 0.3)
+    before = s.tape.newest("truth")  # the last tick out before the stop (in flight included)
+    stopped = s.tape.get("truth", since + 0.5)
     assert not stopped, f"ticks while the simulator was stopped: {[t.tick for t in stopped]}"
     _, resumed = s.signal("sim", signal.SIGCONT)
     wait_for(lambda: s.tape.get("truth", resumed), 30, what=f"ticks again\n{s.logs(('sim',))}")
-    first = s.tape.get("truth", resumed)[0]
+    time.sleep(1.0)
+    burst = s.tape.get("truth", resumed)
+    first = burst[0]
     assert first.epoch == before.epoch, "SIGSTOP is not a new run"
-    assert before.tick < first.tick <= before.tick + 2, f"tick {before.tick} -> {first.tick}"
+    assert before.tick < first.tick <= before.tick + SLACK_TICKS, (
+        f"tick {before.tick} before the stop, {[t.tick for t in burst]} after"
+    )
+    # paced at 10 ticks/s, 1 s holds about 10 ticks; catching up on 3 s would send 40
+    assert len(burst) <= 20, f"{len(burst)} ticks in the first second after SIGCONT"
     assert abs(first.t - first.tick * DT) < 1e-6
     moved = math.hypot(first.x - before.x, first.y - before.y)
     assert moved <= PEOPLEBOT.max_vel * DT * (first.tick - before.tick) + 1e-6
     wait_for(lambda: s.tape.get("cmd", resumed, first.tick), 30, what="commands again")
     c = s.tape.get("cmd", resumed, first.tick)[0]
     assert c.tick <= first.tick + SLACK_TICKS, f"first command after SIGCONT at tick {c.tick}"
-    s.wait_tick(c.tick + 20)
     assert_every_tick_commanded(s, resumed, c.tick, c.tick + 20)
     assert_no_collision(s, since)
     check_deferred(s)
