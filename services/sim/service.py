@@ -7,7 +7,7 @@ absolute wall-clock deadlines of ``dt / speed`` s and applies the newest command
 paused and steps when every robot with a live controller has answered the tick, or on timeout.
 
 A command counts only when it answers the current run: its ``epoch`` is the simulator's, and its
-tick is the current one (lock-step) or one of the last ``brooks.ticks.AHEAD`` (real time). Others
+tick is the current one (lock-step) or one of the last 5 (real time: the watchdog). Others
 are counted as ``stale`` and dropped, so nothing sent before a reset (or forged) moves a robot.
 Nothing from the bus may stop the loop: control requests are read size-limited and answered with
 clipped text, and a message that fails to publish is counted and logged, not raised.
@@ -25,7 +25,6 @@ from brooks.codec import DecodeError
 from brooks.logs import clip, setup_logging
 from brooks.mapfile import MapError, load_map
 from brooks.messages import Clock, Command, Reply, SimControl
-from brooks.ticks import AHEAD
 from services.sim.options import SimOptions, parser
 from services.sim.simulator import Simulator, TeleportError
 
@@ -133,7 +132,7 @@ class SimService:
     # --- commands ----------------------------------------------------------------------------
     def take(self, item) -> None:
         """File one ``(key, Command)`` from the inbox: newest per robot of the current epoch
-        (lock-step: this tick's; real time: one of the last ``AHEAD`` ticks, none ahead)."""
+        (lock-step: this tick's; real time: no older than the watchdog, none ahead)."""
         key, cmd = item
         robot = key.rsplit("/", 2)[-2]
         if robot not in self.sim.robots:
@@ -166,7 +165,9 @@ class SimService:
             return False
         if self.lockstep:
             return cmd.tick == tick
-        return tick - AHEAD <= cmd.tick <= tick
+        # real time: no older than the watchdog, since a command that old is stale on arrival
+        late = round(self.sim.config.watchdog / self.sim.config.dt)
+        return tick - late <= cmd.tick <= tick
 
     def on_command(self, key: str, cmd: Command) -> None:
         """Lock-step, on Zenoh's thread: file the command and step once the tick is answered,
