@@ -19,7 +19,7 @@ from typing import Any
 import zenoh
 
 from brooks.codec import DecodeError, decode, encode, max_bytes
-from brooks.keys import DEFAULT_NAMESPACE, Keys, check_namespace
+from brooks.keys import DEFAULT_NAMESPACE, Keys, check_namespace, is_chunk
 from brooks.logs import clip
 
 log = logging.getLogger("brooks.bus")
@@ -406,22 +406,36 @@ def alive_names(session: zenoh.Session, key: str, timeout: float = 1.0) -> set[s
     return names
 
 
-class Liveliness:
-    """Tracks the tokens under a key expression; ``names`` is the live set, kept current."""
+MAX_TOKENS = 64
+"""Live names a ``Liveliness`` tracks under one key expression; more are ignored and counted."""
 
-    def __init__(self, session: zenoh.Session, key: str):
+
+class Liveliness:
+    """Tracks the tokens under a key expression; ``names`` is the live set, kept current.
+
+    Bounded: names that are no valid key chunk (``brooks.keys.check_chunk``, at most 64
+    characters) and names beyond ``MAX_TOKENS`` are ignored and counted in ``ignored``."""
+
+    def __init__(self, session: zenoh.Session, key: str, limit: int = MAX_TOKENS):
         self._lock = threading.Lock()
         self._names: set[str] = set()
+        self.limit = limit
+        self.ignored = 0
         self.changed = threading.Event()
         self._sub = session.liveliness().declare_subscriber(key, self._on, history=True)
 
     def _on(self, sample: zenoh.Sample) -> None:
         name = str(sample.key_expr).rsplit("/", 1)[-1]
         with self._lock:
-            if sample.kind == zenoh.SampleKind.PUT:
+            if sample.kind != zenoh.SampleKind.PUT:
+                self._names.discard(name)
+            elif is_chunk(name) and len(self._names) < self.limit:
                 self._names.add(name)
             else:
-                self._names.discard(name)
+                self.ignored += 1
+                if self.ignored <= 10 or self.ignored % 100 == 0:
+                    log.warning("ignored liveliness token #%d: %s", self.ignored, clip(name, 80))
+                return
         self.changed.set()
 
     @property

@@ -8,14 +8,24 @@ from __future__ import annotations
 
 import re
 
+from brooks.logs import clip
+
 DEFAULT_NAMESPACE = "brooks"
 _CHUNK = re.compile(r"^[A-Za-z0-9_.\-]+$")
 
 
+def is_chunk(text: str) -> bool:
+    """Is ``text`` a safe single key chunk: letters, digits, ``_.-``, at most 64 characters?"""
+    return len(text) <= 64 and _CHUNK.match(text) is not None
+
+
 def check_chunk(text: str, what: str) -> str:
     """Return ``text`` if it is a safe single key chunk (letters, digits, ``_.-``), else raise."""
-    if not _CHUNK.match(text or ""):
-        raise ValueError(f"{what} {text!r}: use letters, digits, '_', '.' or '-' only")
+    if not is_chunk(text or ""):
+        raise ValueError(
+            f"{what} {clip(repr(text), 80)}: use letters, digits, '_', '.' or '-' only, "
+            "at most 64 characters"
+        )
     return text
 
 
