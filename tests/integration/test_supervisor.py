@@ -280,6 +280,14 @@ def test_hostile_requests_are_answered_and_change_nothing(small_stack, tmp_path)
     assert not (logs / "avoid./../../../../outside.log").resolve().exists()
     out = stack.ctl("start", "wander.r7", check=False)
     assert out.returncode == 1 and "no robot 'r7'" in out.stderr
+    # brooks ps tells a SIGSTOPped process from a running one
+    pid = int(after["wander"][3])
+    os.kill(pid, signal.SIGSTOP)
+    try:
+        assert stack.table()["wander"][4] == "stalled"
+    finally:
+        os.kill(pid, signal.SIGCONT)
+    wait_for(lambda: stack.table()["wander"][4] == "running", 30, what="wander running again")
 
 
 @pytest.mark.timeout(180)
