@@ -22,6 +22,7 @@ import pytest
 
 from brooks import bus
 from brooks.messages import Odom, Reply, SimControl, Sonar
+from services.mapper.store import MapStore
 from tests.conftest import wait_for
 from tests.integration.test_mapper_octagon import Driver, snapshot
 
@@ -86,18 +87,20 @@ def test_a_killed_mapper_comes_back_with_its_map(services, router, client, tmp_p
         mapper.kill()
         time.sleep(0.5)  # what was on the wire arrives
         before = published(driver)
-        last_seq = driver.points[-1].seq
+        stored = MapStore(store, "r0")._parse(store.read_bytes())[0]  # read only
+        assert [b.seq for b in stored] == list(range(len(stored)))
+        assert len(stored) >= len(driver.points)  # on disk before it was published
         mapper = restart(services, router, client, mapper, *args)
         snap = snapshot(client, router.keys)
         print(f"killed running: {len(before) // 2} points published, {len(snap.xy) // 2} back")
         assert snap.xy[: len(before)] == before  # every published point, in order
         assert "joined at tick" in mapper.log_text()
         new = wait_for(
-            lambda: [b for b in (driver.pump(), driver.points)[1] if b.seq > last_seq],
+            lambda: [b for b in (driver.pump(), driver.points)[1] if b.seq >= len(stored)],
             timeout=60,
             what="batches from the restarted mapper",
         )
-        assert last_seq + 1 <= new[0].seq <= last_seq + 2  # numbering goes on (one may be lost)
+        assert new[0].seq == len(stored)  # numbering goes on after the stored batches
 
         # 2. SIGKILL while paused, the mapper caught up: nothing at all may be lost
         sim(client, router, "pause")
