@@ -9,7 +9,8 @@ refused:
 - ``stale``: older than the newest. ``RESYNC`` stale messages in a row with rising ticks mean the
   newest was the lie (a far-ahead tick believed after a quiet spell, such as a paused simulation):
   dead reckoning goes back to before that jump and follows the run again (``went_back``);
-- ``implausible``: a wheel increment beyond ``WheelLimit`` for the tick gap. ``RESYNC`` of them
+- ``implausible``: a wheel increment beyond ``WheelLimit`` for the tick gap, or one that would
+  take the pose out of the world's extent (a long gap allows a long way). ``RESYNC`` of them
   in a row that agree with one another (the encoders really jumped) re-anchor the encoders at
   their new reading; the pose does not move.
 
@@ -108,11 +109,14 @@ class RunReckoner:
         last, gap = self.dr._last, odom.tick - self.tick
         d_left, d_right = odom.left_ticks - last[0], odom.right_ticks - last[1]
         if self.wheels.plausible(d_left, d_right, gap):
-            self._suspect, self._stale = None, (-1, 0)
-            if gap > AHEAD:  # only after a quiet spell: kept in case the tick lied
-                self._before = self._state()
+            before = self._state()
             self.dr.update(odom.left_ticks, odom.right_ticks)
-            return None
+            if self.extent is None or self.dr.pose[:2] in self.extent:
+                self._suspect, self._stale = None, (-1, 0)
+                if gap > AHEAD:  # only after a quiet spell: kept in case the tick lied
+                    self._before = before
+                return None
+            self.dr.reset(*before[1:4], *before[4])  # a long gap cannot take it out of the world
         s, count = self._suspect, 1
         if s is not None and odom.tick > s[0]:
             agrees = self.wheels.plausible(
@@ -128,7 +132,7 @@ class RunReckoner:
         self._suspect = (odom.tick, odom.left_ticks, odom.right_ticks, count)
         why = (
             f"wheel jump of {d_left}/{d_right} ticks over {gap} ticks "
-            f"(limit {self.wheels.metres(gap):.3f} m)"
+            f"(limit {self.wheels.metres(gap):.3f} m, or out of the world)"
         )
         return "implausible", why
 

@@ -232,3 +232,15 @@ def test_a_future_tick_believed_after_a_quiet_spell_does_not_freeze_the_mapper()
     assert poses[-1].x == pytest.approx(START[0] + STEP * 79, abs=1e-5)
     assert mp.refused["stale"] == RESYNC - 1 and mp.resyncs == 1
     assert any(isinstance(m, MapPoints) for m in out)  # sweeps pair again
+
+
+def test_a_long_gap_cannot_carry_the_pose_out_of_the_world():
+    """After a quiet spell a big tick gap allows a long way; the world's extent still holds."""
+    now = [0.0]
+    mp, _ = mapper(gate=TickGate(clock=lambda: now[0]))
+    drive(mp, range(10))
+    pose = mp.dr.pose
+    now[0] += 5.0
+    assert mp.on_odom(odom(10**6, STEP * 9 + 200.0)) == []  # 200 m: plausible for the gap
+    assert mp.refused["implausible"] == 1 and mp.dr.pose == pose
+    assert mp.on_odom(odom(10, STEP * 10))[0].x == pytest.approx(START[0] + STEP * 10, abs=1e-5)
