@@ -20,78 +20,57 @@ from dataclasses import replace
 from pathlib import Path
 
 from brooks import bus
-from brooks.codec import DecodeError, decode
 from brooks.logs import setup_logging
-from brooks.messages import ArbiterStatus, MapSnapshot, Odom, Truth, WorldInfo
+from brooks.messages import MapSnapshot, Truth, WorldInfo
 from brooks.procs import free_port
+from services.supervisor.events import EventDriver, TableWatch, excuses
 from services.supervisor.ready import resume_when_ready, sim_control, wait_ready
-from services.supervisor.scenario import Scenario, ScenarioError, evaluate, load_scenario
+from services.supervisor.recorder import Recorder
+from services.supervisor.scenario import (
+    Scenario,
+    ScenarioError,
+    check_event_ticks,
+    evaluate,
+    load_scenario,
+)
 from services.supervisor.supervisor import Supervisor
 from services.supervisor.table import StackOptions, build_table, robot_ids
 
 log = logging.getLogger("brooks.run")
+MAX_FAULT_LINES = 20
 
 
-class Recorder:
-    """Collects Truth, Odom and ArbiterStatus for ticks 0..ticks of every robot.
+IDLE_S = 60.0
+"""s without ground truth after which a run gives up (the machine may be slow, not the stack)."""
+IDLE_AFTER_FAULT_S = 10.0
+"""The same once a fault has been seen (a stalled simulator would otherwise cost a minute)."""
 
-    Truth is decoded as it comes (its tick says when the run is complete, ``done``); odometry
-    and status are kept as raw bytes on Zenoh's thread and decoded after the run (``finish``),
-    so recording takes little CPU from the control loop and never wakes the main thread.
-    """
 
-    def __init__(self, session, keys, robots: list[str], ticks: int):
-        self.ticks = ticks
-        self.robots = robots
-        self.truth: dict[tuple[str, int], Truth] = {}
-        self.odom: dict[tuple[str, int], Odom] = {}
-        self.status: dict[tuple[str, int], ArbiterStatus] = {}
-        self.done = threading.Event()
-        self.first_tick: int | None = None
-        self.received = 0  # Truth samples so far (progress, for the idle check)
-        self.raw: list[tuple[type, bytes]] = []  # (expected type, payload), decoded in finish
-        self._lock = threading.Lock()
-        self.subs = []
-        for r in robots:
-            self.subs.append(session.declare_subscriber(keys.truth(r), self._on_truth))
-            for key, cls in ((keys.odom(r), Odom), (keys.arbiter_status(r), ArbiterStatus)):
-                self.subs.append(session.declare_subscriber(key, self._keeper(cls)))
+class Progress:
+    """The idle check: False once no ground truth arrived for too long, or a stop was asked."""
 
-    def _keeper(self, cls: type):
-        return lambda sample: self.raw.append((cls, sample.payload.to_bytes()))
+    def __init__(self, rec: Recorder, sup: Supervisor, result: dict):
+        self.rec, self.sup, self.result = rec, sup, result
+        self.watch: TableWatch | None = None
+        self.driver: EventDriver | None = None
+        self.seen, self.since = -1, time.monotonic()
 
-    def _on_truth(self, sample) -> None:
-        try:
-            msg = decode(sample.payload.to_bytes(), Truth)
-        except DecodeError as exc:
-            log.warning("recorder: rejected a truth message: %s", exc)
-            return
-        with self._lock:
-            self.received += 1
-            if self.first_tick is None:
-                self.first_tick = msg.tick
-            last = self.first_tick + self.ticks
-            if msg.tick <= last:
-                self.truth[(msg.robot, msg.tick)] = msg
-            if all((r, last) in self.truth for r in self.robots):
-                self.done.set()
-
-    def finish(self) -> None:
-        """Decode the recorded odometry and status of ticks first..first+ticks."""
-        base = self.first_tick or 0
-        tables = {Odom: self.odom, ArbiterStatus: self.status}
-        for cls, data in list(self.raw):
-            try:
-                msg = decode(data, cls)
-            except DecodeError as exc:
-                log.warning("recorder: rejected a message: %s", exc)
-                continue
-            if msg.tick - base <= self.ticks:
-                tables[cls][(msg.robot, msg.tick)] = msg
-
-    def close(self):
-        for s in self.subs:
-            s.undeclare()
+    def __call__(self) -> bool:
+        if self.sup.stop.is_set():
+            self.result.setdefault("error", "stopped before the run's end")
+            return False
+        now = time.monotonic()
+        if self.rec.received != self.seen or (self.driver and self.driver.busy):
+            self.seen, self.since = self.rec.received, now
+            return True
+        limit = IDLE_AFTER_FAULT_S if self.watch and self.watch.faults else IDLE_S
+        if now - self.since > limit:
+            self.result["error"] = (
+                f"no ground truth for {limit:.0f} s after run step {self.rec.step}; "
+                f"the run ended early"
+            )
+            return False
+        return True
 
 
 def experiment(
@@ -101,66 +80,94 @@ def experiment(
     opts = scenario.options
     robots = robot_ids(opts.robots)
     rec = Recorder(session, keys, robots, scenario.ticks)
+    progress = Progress(rec, sup, result)
+    watch = driver = None
     try:
         if opts.mode == "lockstep":
+            rec.arm()  # the simulator publishes nothing before it is resumed
             if not resume_when_ready(session, keys, table, 120.0, sup.stop):
                 result["error"] = "stack did not become ready (see logs)"
                 return
-        elif not wait_ready(session, keys, table, 120.0, sup.stop):
+        elif wait_ready(session, keys, table, 120.0, sup.stop):
+            rec.arm()  # real time: from the first tick after the stack is ready
+        else:
             result["error"] = "stack did not become ready (see logs)"
             return
         t0 = time.monotonic()
-        idle_since = time.monotonic()
-        seen = 0
-        while not rec.done.wait(0.2) and not sup.stop.is_set():
-            if rec.received != seen:
-                seen, idle_since = rec.received, time.monotonic()
-            elif time.monotonic() - idle_since > 60:
-                result["error"] = f"no ground truth for 60 s after {seen} samples"
-                return
+        watch = progress.watch = TableWatch(sup, rec).start()
+        lockstep = opts.mode == "lockstep"
+        driver = progress.driver = EventDriver(session, keys, sup, rec, watch, lockstep, sup.stop)
+        driver.run(scenario.events, progress)
+        while not rec.done.wait(0.2) and progress():
+            pass
         wall = time.monotonic() - t0
         sim_control(session, keys, "pause")
-        rec.finish()
         world = bus.request(session, keys.world(), None, WorldInfo)
         dt = world[0].dt if world else 0.1
-        from services.supervisor.metrics import run_metrics
-
-        truth = sorted(rec.truth.values(), key=lambda t: (t.tick, t.robot))
-        metrics = run_metrics(
-            truth,
-            list(rec.odom.values()),
-            list(rec.status.values()),
-            scenario.ticks,
-            dt,
-            wall,
-            float(opts.params.get("follow", {}).get("setpoint", 0.5)),
-        )
-        metrics["seed"] = opts.seed
-        metrics["mode"] = opts.mode
-        metrics["map"] = opts.map
-        if opts.mapper and world:
-            last = (rec.first_tick or 0) + scenario.ticks
-            metrics.update(map_metrics(session, keys, world[0], robots, out, last))
+        deadline = 1.0 if lockstep else dt / 2
+        rec.settle(deadline + 1.0)  # the last tick's status leaves after its truth
+        watch.stop()
+        watch.poll()
+        if not rec.truth:
+            return
+        rec.finish()
+        report(result, scenario, rec, watch, driver, wall, dt)
+        metrics = result["metrics"]
+        if opts.mapper and world and rec.segments:
+            seg = rec.segments[-1]
+            last = seg.first + min(rec.step, scenario.ticks) - seg.base
+            metrics.update(map_metrics(session, keys, world[0], robots, out, last, seg.epoch))
         if scenario.expect:
             metrics["checks"] = evaluate(metrics, scenario.expect)
-        write_outputs(out, metrics, truth)
-        result["metrics"] = metrics
+        write_outputs(out, metrics, sorted(rec.truth.values(), key=lambda t: (t.tick, t.robot)))
     except Exception as exc:  # report, then let the supervisor shut everything down
         log.exception("run failed")
         result["error"] = str(exc)
     finally:
+        if watch is not None:
+            watch.stop()
+        if driver is not None:
+            driver.release()
         rec.close()
         sup.stop.set()
 
 
-def final_snapshot(session, keys, robot: str, last_tick: int, timeout: float = 60.0):
-    """The mapper's snapshot once it has caught up with ``last_tick`` (it may lag the sim)."""
+def report(result: dict, scenario: Scenario, rec, watch, driver, wall: float, dt: float) -> None:
+    """The metrics, and every fault and failed event as one line each, into ``result``."""
+    from services.supervisor.metrics import run_metrics, status_faults
+
+    opts, ticks = scenario.options, scenario.ticks
+    status = list(rec.status.values())
+    truth = sorted(rec.truth.values(), key=lambda t: (t.tick, t.robot))
+    set_point = float(opts.params.get("follow", {}).get("setpoint", 0.5))
+    m = run_metrics(truth, list(rec.odom.values()), status, ticks, dt, wall, set_point, rec.robots)
+    m["seed"], m["mode"], m["map"] = opts.seed, opts.mode, opts.map
+    m["ticks_recorded"] = len({t.tick for t in truth})
+    m["resets_seen"] = max(len(rec.segments) - 1, 0)
+    m["service_restarts"] = sum(
+        n for (_, what), (_, n) in watch.faults.items() if what.startswith("was restarted")
+    )
+    faults = watch.lines() + status_faults(status, rec.robots, ticks, excuses(driver.fired, ticks))
+    m["faults"] = [{"tick": k, "service": s, "what": w} for k, s, w in sorted(faults)]
+    m["events"] = [f.row() for f in driver.fired]
+    lines = [f"fault at tick {k}: {s} {w}" for k, s, w in sorted(faults)]
+    for f in driver.fired:
+        if not f.ok:
+            lines.append(f"event at tick {f.event.tick} ({f.event.label()}) failed: {f.message}")
+    result["metrics"], result["faults"] = m, lines
+
+
+def final_snapshot(
+    session, keys, robot: str, last_tick: int, epoch: int = 0, timeout: float = 60.0
+):
+    """The mapper's snapshot once it has caught up with ``last_tick`` of ``epoch`` (it may lag
+    the sim; a snapshot of epoch 0 is a mapper that does not stamp epochs)."""
     deadline = time.monotonic() + timeout
     snap = None
     while time.monotonic() < deadline:
         snaps = bus.request(session, keys.map_snapshot(robot), None, MapSnapshot)
         snap = snaps[0] if snaps else snap
-        if snap is not None and snap.tick >= last_tick:
+        if snap is not None and snap.tick >= last_tick and snap.epoch in (0, epoch):
             return snap
         time.sleep(0.2)
     log.warning(
@@ -170,11 +177,11 @@ def final_snapshot(session, keys, robot: str, last_tick: int, timeout: float = 6
 
 
 def map_metrics(
-    session, keys, world: WorldInfo, robots: list[str], out: Path, last_tick: int
+    session, keys, world: WorldInfo, robots: list[str], out: Path, last_tick: int, epoch: int = 0
 ) -> dict:
     from services.mapper.metrics import map_metrics as compute
 
-    snap = final_snapshot(session, keys, robots[0], last_tick)
+    snap = final_snapshot(session, keys, robots[0], last_tick, epoch)
     if snap is None:
         return {"map_points": 0}
     walls = [tuple(world.walls[i : i + 4]) for i in range(0, len(world.walls), 4)]
@@ -221,15 +228,23 @@ def main(scenario: Scenario, out: str | Path, stop: threading.Event | None = Non
             sup.run(session, on_ready=ready)
     finally:
         router.close()
-    if "error" in result:
-        print(f"brooks run: {result['error']} (logs in {out / 'logs'})", file=sys.stderr)
-        return 1
     metrics = result.get("metrics", {})
-    print(json.dumps({k: v for k, v in metrics.items() if k != "checks"}, sort_keys=True))
+    if metrics:
+        quiet = ("checks", "events", "faults")
+        print(json.dumps({k: v for k, v in metrics.items() if k not in quiet}, sort_keys=True))
     failed = [c for c in metrics.get("checks", []) if not c["ok"]]
     for c in metrics.get("checks", []):
         print(f"{'ok  ' if c['ok'] else 'FAIL'} {c['metric']} {c['want']} (got {c['actual']})")
-    return 1 if failed else 0
+    faults = result.get("faults", [])
+    for line in faults[:MAX_FAULT_LINES]:
+        print(f"brooks run: {line}", file=sys.stderr)
+    if len(faults) > MAX_FAULT_LINES:
+        print(
+            f"brooks run: ... {len(faults) - MAX_FAULT_LINES} more in metrics.json", file=sys.stderr
+        )
+    if "error" in result:
+        print(f"brooks run: {result['error']} (logs in {out / 'logs'})", file=sys.stderr)
+    return 1 if failed or faults or "error" in result else 0
 
 
 def cli(argv: list[str]) -> int:
@@ -258,9 +273,16 @@ def cli(argv: list[str]) -> int:
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
-    if opts.mode == "lockstep":  # end on exactly tick N, so the map is the same every run
-        opts = replace(opts, pause_at=ticks)
-    scenario = Scenario(opts, ticks, base.description, base.expect)
+    try:
+        check_event_ticks(base.events, ticks, "events")
+    except ScenarioError as exc:
+        parser.error(str(exc))
+    renumbered = any(
+        e.op == "reset" or (e.name == "sim" and e.op == "restart") for e in base.events
+    )
+    if opts.mode == "lockstep" and not renumbered:
+        opts = replace(opts, pause_at=ticks)  # end on exactly tick N: the same map every run
+    scenario = Scenario(opts, ticks, base.description, base.expect, base.events)
     return main(scenario, args.out, stop)
 
 

@@ -1,18 +1,25 @@
 """Run metrics from what ``brooks run`` recorded: ground truth, odometry and arbiter status.
 
-All distances in m, times in s. ``min_clearance_m`` is the closest approach of the robot body to
-any obstacle (from ``Truth.clearance``); the follow error is |clearance - set point| on the ticks
-where follow won while in its FOLLOW state.
+All distances in m, times in s; a "tick" here is a run step (services/supervisor/recorder.py),
+0..ticks. ``min_clearance_m`` is the closest approach of the robot body to any obstacle (from
+``Truth.clearance``); the follow error is |clearance - set point| on the ticks where follow won
+while in its FOLLOW state. The control counters say how well the robot was commanded:
+``ticks_without_command`` (no ArbiterStatus), ``ticks_missing_required`` (a required behaviour
+absent: the command was a stop), ``ticks_late`` (a live behaviour did not answer in time).
+``status_faults`` turns the same records into the faults that fail a run, minus what the
+scenario's events excuse (``Excuses``).
 """
 
 from __future__ import annotations
 
 import math
 from collections import Counter
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from brooks.messages import ArbiterStatus, Odom, Truth
+from services.supervisor.table import scoped
 
 
 def run_metrics(
@@ -23,7 +30,11 @@ def run_metrics(
     dt: float,
     wall_time_s: float,
     follow_set_point: float = 0.5,
+    robots: list[str] | None = None,
 ) -> dict:
+    """Every metric of docs/scenarios.md from the records of ticks 0..``ticks``; ``robots``
+    (default: those in ``truth``) are the robots that should have been commanded."""
+    robots = sorted(robots or {t.robot for t in truth} | {s.robot for s in status})
     metrics: dict = {
         "ticks": ticks,
         "sim_time_s": round(ticks * dt, 6),
@@ -34,18 +45,82 @@ def run_metrics(
         "distance_m": _distance(truth),
         "orbit_deg": orbit_deg(truth),
     }
-    robots = sorted({t.robot for t in truth})
+    metrics.update(control_metrics(status, robots, ticks))
     if len(robots) > 1:
         metrics["per_robot"] = {
             r: {
-                "min_clearance_m": min(t.clearance for t in truth if t.robot == r),
+                "min_clearance_m": min((t.clearance for t in truth if t.robot == r), default=None),
                 "collision_ticks": sum(1 for t in truth if t.robot == r and t.collided),
                 "distance_m": _distance([t for t in truth if t.robot == r]),
+                **control_metrics([s for s in status if s.robot == r], [r], ticks),
             }
             for r in robots
         }
-    metrics.update(behaviour_metrics(truth, status, follow_set_point))
+    metrics.update(behaviour_metrics(truth, status, follow_set_point, (ticks + 1) * len(robots)))
     return metrics
+
+
+def late_rows(s: ArbiterStatus) -> list[str]:
+    """Behaviours that were live at the tick but whose desire did not arrive by the deadline."""
+    return [b.name for b in s.behaviours if b.alive and not b.answered]
+
+
+def control_metrics(status: list[ArbiterStatus], robots: list[str], ticks: int) -> dict:
+    """Ticks 0..``ticks`` in which some robot had no command, missed a required behaviour, or
+    waited in vain for a live one."""
+    have = {(s.robot, s.tick) for s in status}
+    return {
+        "ticks_without_command": sum(
+            1 for k in range(ticks + 1) if any((r, k) not in have for r in robots)
+        ),
+        "ticks_missing_required": len({s.tick for s in status if s.missing}),
+        "ticks_late": len({s.tick for s in status if late_rows(s)}),
+    }
+
+
+@dataclass
+class Excuses:
+    """What the scenario's events excuse: any fault in a ``window`` (first, last step), and a
+    service's own absence while the scenario had it ``down`` (service -> [(first, last)])."""
+
+    windows: list[tuple[int, int]] = field(default_factory=list)
+    down: dict[str, list[tuple[int, int]]] = field(default_factory=dict)
+
+    def excused(self, step: int, service: str = "") -> bool:
+        spans = self.windows + self.down.get(service, [])
+        return any(a <= step <= b for a, b in spans)
+
+
+def status_faults(
+    status: list[ArbiterStatus], robots: list[str], ticks: int, excuses: Excuses | None = None
+) -> list[tuple[int, str, str]]:
+    """(first tick, service, what happened) for every fault in the arbiter's records that the
+    scenario does not excuse: a tick without a command (the arbiter's), a required behaviour
+    missing, a live behaviour late; one entry per service and kind, with its count."""
+    excuses = excuses or Excuses()
+    by_key = {(s.robot, s.tick): s for s in status}
+    found: dict[tuple[str, str], list[int]] = {}
+
+    def note(step: int, service: str, what: str) -> None:
+        if not excuses.excused(step, service):
+            found.setdefault((service, what), []).append(step)
+
+    for r in robots:
+        arbiter = scoped("arbiter", r)
+        for k in range(ticks + 1):
+            s = by_key.get((r, k))
+            if s is None:
+                note(k, arbiter, "gave no command")
+                continue
+            for name in s.missing:
+                note(k, scoped(name, r), "was missing (required: the robot stopped)")
+            for name in late_rows(s):
+                note(k, scoped(name, r), "missed the arbiter's deadline (live, no desire)")
+    out = []
+    for (service, what), steps in found.items():
+        count = f" ({len(steps)} ticks)" if len(steps) > 1 else ""
+        out.append((steps[0], service, what + count))
+    return sorted(out)
 
 
 def _distance(truth: list[Truth]) -> float:
@@ -75,14 +150,20 @@ def orbit_deg(truth: list[Truth]) -> float | None:
     return round(float(np.degrees(angle[-1] - angle[0])), 3)
 
 
-def behaviour_metrics(truth: list[Truth], status: list[ArbiterStatus], set_point: float) -> dict:
-    """Share of ticks won per behaviour, follow error, avoid activations and first avoid turn."""
-    if not status:
+def behaviour_metrics(
+    truth: list[Truth], status: list[ArbiterStatus], set_point: float, expected: int = 0
+) -> dict:
+    """Share of ticks won per behaviour, follow error, avoid activations and first avoid turn.
+
+    The share is of ``expected`` robot-ticks (default: those with a status); ``none`` counts
+    the ticks nobody had an opinion and the ticks with no controller at all (no status)."""
+    total = max(expected, len(status))
+    if not total:
         return {}
     wins = Counter(s.winner or "none" for s in status)
     names = sorted({b.name for s in status for b in s.behaviours} | set(wins) - {"none"})
-    share = {n: round(wins.get(n, 0) / len(status), 6) for n in names}
-    share["none"] = round(wins.get("none", 0) / len(status), 6)
+    share = {n: round(wins.get(n, 0) / total, 6) for n in names}
+    share["none"] = round((wins.get("none", 0) + total - len(status)) / total, 6)
     clearance = {(t.robot, t.tick): t.clearance for t in truth}
     errors = []
     activations = 0

@@ -13,8 +13,13 @@
     min_clearance_m = ">= 0.10"
     "behaviour_share.avoid" = "> 0"
     avoid_first_state = "== TURN_LEFT"
+    [[events]]                     # at run step `tick`: kill, start, restart, swap, reset, ...
+    tick = 200
+    op = "swap"
+    name = "wander"
+    impl = "cruise"
 
-See docs/scenarios.md.
+See docs/scenarios.md ("Events").
 """
 
 from __future__ import annotations
@@ -25,6 +30,8 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from brooks.codec import MAX_NAME
+from brooks.keys import check_chunk
 from services.supervisor.table import StackOptions
 
 KNOWN = {
@@ -43,7 +50,15 @@ KNOWN = {
     "mapper",
     "sonar",
     "odom_error",
+    "events",
 }
+SCHEDULED_OPS = ("kill", "start", "restart", "swap", "reset", "pause")
+"""Events the scenario asks for: their effects for a bounded number of ticks are no fault."""
+FAULT_OPS = ("sigstop", "sigcont", "sigkill")
+"""Faults injected on purpose (the signal sent to the service's process): never excused, so a
+run with one fails unless nothing noticed it (used to test that faults are noticed)."""
+EVENT_KEYS = {"tick", "op", "name", "impl", "seconds"}
+MAX_EVENTS = 10_000
 OPS = {
     ">=": operator.ge,
     "<=": operator.le,
@@ -58,12 +73,37 @@ class ScenarioError(ValueError):
     pass
 
 
+@dataclass(frozen=True)
+class Event:
+    """One scheduled step of a scenario, fired when the run reaches run step ``tick``.
+
+    ``name``: the service (kill, start, restart, swap and the fault ops); ``impl``: the
+    behaviour swapped in; ``seconds``: wall time a ``pause`` holds the simulator.
+    """
+
+    tick: int
+    op: str
+    name: str = ""
+    impl: str = ""
+    seconds: float = 0.0
+
+    @property
+    def scheduled(self) -> bool:
+        """True for an event whose effects the run excuses (not a fault op)."""
+        return self.op in SCHEDULED_OPS
+
+    def label(self) -> str:
+        what = {"swap": f"swap {self.name} {self.impl}", "pause": f"pause {self.seconds:g} s"}
+        return what.get(self.op, f"{self.op} {self.name}".strip())
+
+
 @dataclass
 class Scenario:
     options: StackOptions
     ticks: int = 600
     description: str = ""
     expect: dict[str, str] = field(default_factory=dict)
+    events: tuple[Event, ...] = ()
 
 
 def _start(value, source) -> tuple[float, float, float]:
@@ -102,12 +142,79 @@ def load_scenario(path: str | Path) -> Scenario:
     expect = {str(k): str(v) for k, v in data.get("expect", {}).items()}
     for k, v in expect.items():
         parse_check(v, f"{path}: expect.{k}")
+    ticks = int(data.get("ticks", 600))
+    events = parse_events(data.get("events", []), f"{path}: events")
+    check_event_ticks(events, ticks, f"{path}: events")
     return Scenario(
         StackOptions(viewer=False, **opts),
-        int(data.get("ticks", 600)),
+        ticks,
         str(data.get("description", "")),
         expect,
+        events,
     )
+
+
+def parse_events(items, where: str = "events") -> tuple[Event, ...]:
+    """``[[events]]`` tables -> Events sorted by tick (stable: same-tick events keep their
+    order); ScenarioError naming the entry for anything malformed."""
+    if not isinstance(items, list) or len(items) > MAX_EVENTS:
+        raise ScenarioError(f"{where}: expected at most {MAX_EVENTS} [[events]] tables")
+    out = []
+    for i, item in enumerate(items):
+        here = f"{where}[{i}]"
+        if not isinstance(item, dict):
+            raise ScenarioError(f"{here}: expected a table")
+        unknown = set(item) - EVENT_KEYS
+        if unknown:
+            raise ScenarioError(f"{here}: unknown keys {sorted(unknown)}")
+        tick, op = item.get("tick"), item.get("op")
+        if type(tick) is not int or tick < 0:
+            raise ScenarioError(f"{here}: tick: expected an integer >= 0")
+        if op not in SCHEDULED_OPS + FAULT_OPS:
+            raise ScenarioError(f"{here}: op: one of {', '.join(SCHEDULED_OPS + FAULT_OPS)}")
+        name, impl = item.get("name", ""), item.get("impl", "")
+        takes_name = op not in ("reset", "pause")
+        for key, value, wanted in (("name", name, takes_name), ("impl", impl, op == "swap")):
+            if not wanted and value:
+                raise ScenarioError(f"{here}: {op} takes no {key}")
+            if wanted and not _safe_name(value):
+                raise ScenarioError(
+                    f"{here}: {key}: expected a service name of letters, digits, _ - . "
+                    f"(at most {MAX_NAME} characters)"
+                )
+        if name == "sim" and op in ("kill", "sigstop", "sigkill"):
+            raise ScenarioError(
+                f"{here}: {op} sim: no tick passes while the simulator is down or stopped, so "
+                f'no later event could fire; use op = "restart" (or "reset")'
+            )
+        seconds = item.get("seconds", 1.0 if op == "pause" else 0.0)
+        if op != "pause" and "seconds" in item:
+            raise ScenarioError(f"{here}: only pause takes seconds")
+        number = isinstance(seconds, int | float) and not isinstance(seconds, bool)
+        if not number or not 0 <= seconds <= 600:
+            raise ScenarioError(f"{here}: seconds: expected 0-600 (s, wall)")
+        out.append(Event(tick, op, name, impl, float(seconds)))
+    return tuple(sorted(out, key=lambda e: e.tick))
+
+
+def check_event_ticks(events, ticks: int, where: str = "events") -> None:
+    """Every event must fall within the run (run steps 0..ticks-1)."""
+    late = [e for e in events if e.tick >= ticks]
+    if late:
+        raise ScenarioError(
+            f"{where}: {late[0].label()} at tick {late[0].tick} is not before the run's end "
+            f"(ticks = {ticks})"
+        )
+
+
+def _safe_name(value) -> bool:
+    if not isinstance(value, str) or not value or len(value) > MAX_NAME:
+        return False
+    try:
+        check_chunk(value, "name")
+    except ValueError:
+        return False
+    return True
 
 
 def parse_check(text: str, where: str = "check"):
