@@ -32,7 +32,7 @@ from brooks.messages import MapLines, MapPoints, MapSnapshot, Odom, Pose, RobotI
 from brooks.ticks import AHEAD_, FRESH, NEW, OK, OLD, TickGate
 from services.mapper.grid import GridPoints, OccupancyGrid
 from services.mapper.guard import Extent, WheelLimit
-from services.mapper.odometry import RunReckoner
+from services.mapper.odometry import RunReckoner, warn
 from services.mapper.points import PointBatcher, echo_points
 from services.mapper.ransac import LineMap
 
@@ -199,7 +199,8 @@ class Mapper:
         """A reset or a simulator restart: forget the run's pairing state, keep the map."""
         self.resets += 1
         self.odo.end_run()
-        log.warning(
+        warn(
+            "run",
             "new run (epoch %d at tick %d, was epoch %d at tick %d): dead reckoning restarts",
             msg.epoch,
             msg.tick,

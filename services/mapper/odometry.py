@@ -37,6 +37,16 @@ STASH = 4
 RESYNC = 3
 """Consecutive refused odometry messages, agreeing with one another, that are then followed."""
 
+_said: dict[str, int] = {}
+
+
+def warn(what: str, fmt: str, *args) -> None:
+    """Log a warning of kind ``what``: the first ten, then every hundredth (forged input can make
+    any of these happen at message rate)."""
+    n = _said[what] = _said.get(what, 0) + 1
+    if n <= 10 or n % 100 == 0:
+        log.warning(f"{fmt} (#%d)", *args, n)
+
 
 class RunReckoner:
     """Dead reckoning that refuses what cannot be true; ``dr.pose`` is the pose."""
@@ -88,7 +98,7 @@ class RunReckoner:
         if s is not None and odom.tick > s[0]:
             d_left, d_right = odom.left_ticks - s[4][0], odom.right_ticks - s[4][1]
             if self.wheels.plausible(d_left, d_right, odom.tick - s[0]):
-                log.warning("epoch %d back at tick %d: resumed", odom.epoch, odom.tick)
+                warn("resumed", "epoch %d back at tick %d: resumed", odom.epoch, odom.tick)
                 self.dr.reset(s[1], s[2], s[3], *s[4])
                 self.dr.update(odom.left_ticks, odom.right_ticks)
                 return
@@ -100,9 +110,9 @@ class RunReckoner:
         ):
             pose = (i.start_x, i.start_y, i.start_theta)
             if odom.tick > FRESH:
-                log.warning("joined at tick %d with an odd odometry pose: start pose", odom.tick)
+                warn("joined", "joined at tick %d with an odd odometry pose: start pose", odom.tick)
         else:
-            log.warning("joined at tick %d: dead reckoning from the odometry pose", odom.tick)
+            warn("joined", "joined at tick %d: dead reckoning from the odometry pose", odom.tick)
         self.dr.reset(*pose, odom.left_ticks, odom.right_ticks)
 
     def _step(self, odom: Odom) -> tuple[str, str] | None:
@@ -126,7 +136,7 @@ class RunReckoner:
         if count >= RESYNC:
             self.resyncs += 1
             self._suspect = None
-            log.warning("odometry jumped and stayed: encoders re-anchored at tick %d", odom.tick)
+            warn("jump", "odometry jumped and stayed: encoders re-anchored at tick %d", odom.tick)
             self.dr.reset(*self.dr.pose, odom.left_ticks, odom.right_ticks)
             return None
         self._suspect = (odom.tick, odom.left_ticks, odom.right_ticks, count)
@@ -141,7 +151,8 @@ class RunReckoner:
         self._stale = (odom.tick, count + 1 if odom.tick > tick else 1)
         if self._stale[1] < RESYNC:
             return False
-        log.warning(
+        warn(
+            "behind",
             "odometry keeps coming from tick %d, behind the newest %d: following it",
             odom.tick,
             self.tick,
