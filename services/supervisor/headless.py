@@ -2,8 +2,11 @@
 
 It embeds its own router on a free port with a private namespace, supervises the services like
 ``brooks up``, resumes a lock-step run once everything is live, records ground truth, odometry and
-arbiter status for ticks 0..N, pauses the simulator, fetches the final map, and writes
-``OUT/metrics.json``, ``OUT/trace.csv`` (tick, robot, x, y, theta of ground truth) and the logs.
+arbiter status for run steps 0..N (recorder.py), fires the scenario's events (events.py), pauses
+the simulator, fetches the final map, and writes ``OUT/metrics.json``, ``OUT/trace.csv`` (tick,
+robot, x, y, theta of ground truth) and the logs. The run is honest: a restart, a stalled or silent
+service, a tick with no command, a missing required behaviour or a late one that the scenario did
+not ask for fails it (exit 1) with one line each: the service, what happened, the first tick.
 """
 
 from __future__ import annotations
@@ -23,7 +26,7 @@ from brooks import bus
 from brooks.logs import setup_logging
 from brooks.messages import MapSnapshot, Truth, WorldInfo
 from brooks.procs import free_port
-from services.supervisor.events import EventDriver, TableWatch, excuses
+from services.supervisor.events import SETTLE_TICKS, EventDriver, Fired, TableWatch, excuses
 from services.supervisor.ready import resume_when_ready, sim_control, wait_ready
 from services.supervisor.recorder import Recorder
 from services.supervisor.scenario import (
@@ -149,12 +152,27 @@ def report(result: dict, scenario: Scenario, rec, watch, driver, wall: float, dt
     )
     faults = watch.lines() + status_faults(status, rec.robots, ticks, excuses(driver.fired, ticks))
     m["faults"] = [{"tick": k, "service": s, "what": w} for k, s, w in sorted(faults)]
-    m["events"] = [f.row() for f in driver.fired]
+    m["events"] = [dict(f.row(), **window_counts(rec, f)) for f in driver.fired]
     lines = [f"fault at tick {k}: {s} {w}" for k, s, w in sorted(faults)]
     for f in driver.fired:
         if not f.ok:
             lines.append(f"event at tick {f.event.tick} ({f.event.label()}) failed: {f.message}")
     result["metrics"], result["faults"] = m, lines
+
+
+def window_counts(rec: Recorder, f: Fired) -> dict:
+    """Robot-ticks in an event's window ``[tick, done + SETTLE_TICKS]`` with no command, and
+    with a live behaviour late: what the event actually cost (it is excused, not hidden)."""
+    if f.fired < 0:
+        return {"uncommanded": None, "late": None}
+    from services.supervisor.metrics import late_rows
+
+    last = min(f.done + SETTLE_TICKS, rec.ticks)
+    steps = [(r, k) for r in rec.robots for k in range(f.event.tick, last + 1)]
+    return {
+        "uncommanded": sum(1 for key in steps if key not in rec.status),
+        "late": sum(1 for key in steps if key in rec.status and late_rows(rec.status[key])),
+    }
 
 
 def final_snapshot(

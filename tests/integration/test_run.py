@@ -1,16 +1,23 @@
-"""`brooks run` end to end: real processes over its own embedded router, lock-step, fixed seeds."""
+"""`brooks run` end to end: real processes over its own embedded router, lock-step, fixed seeds.
+
+The honest-run tests stall a service on purpose with a scenario's fault event (``sigstop``: the
+run sends SIGSTOP to the process at that run step and excuses nothing) and check that the run
+notices: exit status 1, one line naming the service and the tick, the counters in metrics.json.
+"""
 
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 
+from tests.conftest import corpus_map
+
 ROOT = Path(__file__).resolve().parents[2]
-SHARED_MAPS = ROOT.parent / "shared" / "maps"
 METRIC_KEYS = {
     "ticks",
     "sim_time_s",
@@ -60,16 +67,12 @@ def test_same_seed_same_trace(tmp_path):
 @pytest.mark.timeout(900)
 @pytest.mark.parametrize(
     "world",
-    [
-        "arena",
-        str(SHARED_MAPS / "triangle.map"),
-        str(SHARED_MAPS / "ActivMediaLab.map"),
-        str(SHARED_MAPS / "office.map"),
-    ],
+    ["arena", "triangle.map", "ActivMediaLab.map", "office.map"],
     ids=["arena", "triangle", "ActivMediaLab", "office"],
 )
 def test_ten_simulated_minutes_without_a_scrape(tmp_path, world):
     """All behaviours, 6,000 ticks: clearance >= 0.10 m, no collision, every behaviour wins."""
+    world = world if world == "arena" else str(corpus_map(world))
     code, m, log = brooks_run(
         tmp_path / "out", "--map", world, "--ticks", "6000", "--seed", "1", "--no-mapper"
     )
@@ -91,3 +94,61 @@ def test_seed_experiments(tmp_path, scenario):
     assert m.get("checks"), log
     failed = [c for c in m["checks"] if not c["ok"]]
     assert code == 0 and not failed, (failed, log[-3000:])
+
+
+COUNTERS = ("ticks_without_command", "ticks_missing_required", "ticks_late", "service_restarts")
+
+
+def fault_lines(log: str) -> list[tuple[int, str]]:
+    """(tick, rest of line) of every ``brooks run: fault at tick K: SERVICE ...`` line."""
+    return [
+        (int(m.group(1)), m.group(2))
+        for m in re.finditer(r"^brooks run: fault at tick (\d+): (.*)$", log, re.MULTILINE)
+    ]
+
+
+def stall_scenario(tmp_path: Path, service: str, tick: int = 1000, ticks: int = 2000) -> Path:
+    path = tmp_path / f"stall_{service}.toml"
+    path.write_text(
+        f'mode = "lockstep"\nticks = {ticks}\nseed = 1\n'
+        f'[[events]]\ntick = {tick}\nop = "sigstop"\nname = "{service}"\n'
+    )
+    return path
+
+
+@pytest.mark.timeout(300)
+def test_a_clean_run_exits_0_with_every_new_counter_0(tmp_path):
+    code, m, log = brooks_run(tmp_path / "out", "--ticks", "600", "--seed", "3")
+    assert code == 0, log
+    assert {k: m[k] for k in COUNTERS} == dict.fromkeys(COUNTERS, 0), log
+    assert m["faults"] == [] and m["events"] == [] and fault_lines(log) == []
+    assert m["ticks_recorded"] == 601 and m["behaviour_share"]["none"] < 1.0
+
+
+@pytest.mark.timeout(300)
+def test_follow_stalled_mid_run_fails_the_run(tmp_path):
+    """SIGSTOP of follow at tick 1000 of 2000 (lock-step): today's main finished with exit 0
+    and follow's share quietly down; now exit 1 and a line naming follow at tick >= 1000."""
+    code, m, log = brooks_run(tmp_path / "out", str(stall_scenario(tmp_path, "follow")))
+    assert code == 1, log
+    lines = fault_lines(log)
+    follow = [(k, text) for k, text in lines if text.startswith("follow ")]
+    assert follow, log
+    assert all(k >= 1000 for k, _ in lines), lines  # nothing before the stall
+    assert m["events"][0]["op"] == "sigstop" and m["events"][0]["fired"] >= 1000
+    assert m["ticks_late"] > 0 or any("stalled" in text for _, text in follow), lines
+    assert m["ticks_recorded"] == 2001  # the run still went to its end
+
+
+@pytest.mark.timeout(300)
+def test_arbiter_stalled_mid_run_fails_and_counts_uncommanded_ticks(tmp_path):
+    """SIGSTOP of the arbiter at tick 1000: today's main ran ~1,000 ticks with no controller,
+    said behaviour_share.none = 0.0 and exited 0; now exit 1, ticks_without_command > 0 and
+    the share of none counts those ticks."""
+    code, m, log = brooks_run(tmp_path / "out", str(stall_scenario(tmp_path, "arbiter")))
+    assert code == 1, log
+    assert m["ticks_without_command"] > 0, m
+    assert m["behaviour_share"]["none"] >= m["ticks_without_command"] / 2001 - 1e-6
+    lines = fault_lines(log)
+    assert any(text.startswith("arbiter ") for _, text in lines), log
+    assert all(k >= 1000 for k, _ in lines), lines
