@@ -44,7 +44,10 @@ class Resolution:
     contributed: set[str] = field(default_factory=set)
     suppressed: set[str] = field(default_factory=set)  # had an opinion, got no strength
 
-    def command(self, robot: str, tick: int, t: float, source: str = "arbiter") -> Command:
+    def command(
+        self, robot: str, tick: int, t: float, source: str = "arbiter", epoch: int = 0
+    ) -> Command:
+        """The Command answering ``tick`` of run ``epoch``."""
         return Command(
             robot=robot,
             tick=tick,
@@ -53,6 +56,7 @@ class Resolution:
             heading=self.heading,
             rot_vel=self.rot_vel,
             source=source,
+            epoch=epoch,
         )
 
 

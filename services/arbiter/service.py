@@ -1,13 +1,17 @@
 """The arbiter service: collects the behaviours' desires per tick, resolves them, commands.
 
-``brooks arbiter [--robot r0] [--deadline S]``. It learns the mode and ``dt`` from WorldInfo at
-``<ns>/world``, tracks live behaviours (``<ns>/<robot>/alive/behaviour/*``), and for each sonar
-tick k resolves as soon as every live behaviour has answered k, or at the deadline (default
-1.0 s wall in lock-step, half a control period in real time). Only desires for tick k from
-behaviours live at that moment count; none means a stop command (v = 0, rot_vel = 0), never the
-last command repeated. It publishes ``<ns>/<robot>/cmd`` (source "arbiter") and
-``<ns>/<robot>/arbiter/status``, and holds ``<ns>/alive/arbiter.<robot>`` and
-``<ns>/<robot>/alive/controller/arbiter`` (declared once it is ready to answer).
+``brooks arbiter [--robot r0] [--deadline S] [--require NAME[,NAME...]]``. It learns the mode and
+``dt`` from WorldInfo at ``<ns>/world``, tracks live behaviours
+(``<ns>/<robot>/alive/behaviour/*``), and for each sonar tick k resolves as soon as every live
+behaviour has answered k, or at the deadline (default 1.0 s wall in lock-step, half a control
+period in real time). Only desires for tick k of the current run epoch from behaviours live at
+that moment count; none means a stop command (v = 0, rot_vel = 0), never the last command
+repeated; so does a required behaviour (``--require``) that is not live or has not answered.
+It publishes ``<ns>/<robot>/cmd`` (source "arbiter") and ``<ns>/<robot>/arbiter/status``, both
+with the run's epoch, and holds ``<ns>/alive/arbiter.<robot>`` and
+``<ns>/<robot>/alive/controller/arbiter`` (declared once it is ready to answer). The rules are
+``services.arbiter.book``'s; this module is the Zenoh side. Refused messages (a bad or extra
+behaviour name, another robot, an old epoch, an implausible tick) are counted by the Inbox.
 """
 
 from __future__ import annotations
@@ -22,9 +26,12 @@ from dataclasses import dataclass
 
 from brooks import bus as zbus
 from brooks.keys import check_chunk, last_chunk
-from brooks.logs import setup_logging
-from brooks.messages import ArbiterStatus, BehaviourStatus, Command, Desire, Sonar, WorldInfo
-from services.arbiter.resolver import Resolution, resolve
+from brooks.logs import clip, setup_logging
+from brooks.messages import Desire, Sonar, WorldInfo
+from brooks.ticks import NEW, OK
+from services.arbiter.book import MAX_BEHAVIOURS, Arbiter, Verdict
+
+__all__ = ["Arbiter", "ArbiterOptions", "Desk", "Verdict", "cli", "default_deadline", "main"]
 
 log = logging.getLogger("brooks.arbiter")
 
@@ -35,101 +42,7 @@ LOCKSTEP_DEADLINE_S = 1.0
 class ArbiterOptions:
     robot: str = "r0"
     deadline: float | None = None  # s wall; None: 1.0 in lock-step, dt / 2 in real time
-
-
-class Arbiter:
-    """The per-tick bookkeeping, without Zenoh: feed it sonar ticks and desires, ask what is due.
-
-    ``now`` arguments are wall-clock seconds (``time.monotonic()``); ``live`` is the set of
-    behaviour names whose liveliness tokens are up.
-    """
-
-    def __init__(self, robot: str, deadline: float):
-        self.robot = robot
-        self.deadline = deadline
-        self.open: dict[int, tuple[float, float]] = {}  # tick -> (sim t, wall deadline)
-        self.desires: dict[int, dict[str, Desire]] = {}  # tick -> name -> desire
-        self.resolved = -1  # newest tick resolved
-        self.seen: dict[str, tuple[int, str]] = {}  # name -> (priority, state) last heard
-
-    def on_sonar(self, tick: int, t: float, now: float) -> None:
-        if tick > self.resolved and tick not in self.open:
-            self.open[tick] = (t, now + self.deadline)
-
-    def on_desire(self, name: str, desire: Desire) -> bool:
-        """Store a desire; False (ignored) when it is for a tick already resolved."""
-        if desire.robot != self.robot or desire.tick <= self.resolved:
-            return False
-        self.desires.setdefault(desire.tick, {})[name] = desire
-        self.seen[name] = (desire.priority, desire.state)
-        return True
-
-    def due(self, now: float, live: set[str]) -> list[Verdict]:
-        """Resolve every open tick that is complete or past its deadline, oldest first.
-
-        A newer open tick makes older ones due at once: their moment has passed.
-        """
-        out = []
-        for tick in sorted(self.open):
-            t, deadline = self.open[tick]
-            got = self.desires.get(tick, {})
-            newer = any(k > tick for k in self.open)
-            if not (newer or now >= deadline or live <= set(got)):
-                break
-            out.append(self._resolve(tick, t, live))
-        return out
-
-    def _resolve(self, tick: int, t: float, live: set[str]) -> Verdict:
-        got = {n: d for n, d in self.desires.get(tick, {}).items() if n in live}
-        res = resolve(got.values())
-        cmd = res.command(self.robot, tick, t, source="arbiter")
-        verdict = Verdict(cmd, res, got, frozenset(live), dict(self.seen))
-        self.resolved = tick
-        for d in (self.open, self.desires):
-            for k in [k for k in d if k <= tick]:
-                del d[k]
-        return verdict
-
-
-@dataclass
-class Verdict:
-    """One resolved tick: its command, and what its status is built from.
-
-    The status is built on demand (``status()``), after the command has left: nothing waits
-    for it, so it stays off the control loop's critical path.
-    """
-
-    cmd: Command  # carries the robot, tick and sim time
-    res: Resolution
-    got: dict[str, Desire]  # the desires that counted
-    live: frozenset[str]
-    seen: dict[str, tuple[int, str]]  # name -> (priority, state) last heard
-
-    def status(self) -> ArbiterStatus:
-        rows = []
-        for name in sorted(self.live | set(self.seen)):
-            prio, state = self.seen.get(name, (0, ""))
-            d = self.got.get(name)
-            rows.append(
-                BehaviourStatus(
-                    name=name,
-                    priority=d.priority if d else prio,
-                    state=d.state if d else state,
-                    alive=name in self.live,
-                    answered=d is not None,
-                    active=name in self.res.active,
-                    suppressed=name in self.res.suppressed,
-                )
-            )
-        cmd = self.cmd
-        return ArbiterStatus(
-            robot=cmd.robot,
-            tick=cmd.tick,
-            t=cmd.t,
-            winner=self.res.winner,
-            behaviours=rows,
-            cmd=self.cmd,
-        )
+    require: tuple[str, ...] = ()  # behaviours without which the robot is stopped
 
 
 def default_deadline(world: WorldInfo) -> float:
@@ -145,11 +58,13 @@ class Desk:
     deadlines and liveliness changes. The lock serialises the two and keeps commands in order.
     """
 
-    def __init__(self, live: zbus.Liveliness):
+    def __init__(self, live: zbus.Liveliness, reject=None):
         self.live = live
+        self.reject = reject  # (key, reason) -> None: counts a refused message (Inbox.reject)
         self.arb: Arbiter | None = None
         self.pubs = None
         self.lock = threading.Lock()
+        self.status_errors = 0
 
     def start(self, arb: Arbiter, cmd_pub, status_pub) -> None:
         with self.lock:
@@ -161,13 +76,26 @@ class Desk:
 
     def __call__(self, key: str, msg) -> None:
         with self.lock:
-            if self.arb is None:
+            arb = self.arb
+            if arb is None:
                 return
             if isinstance(msg, Sonar):
-                self.arb.on_sonar(msg.tick, msg.t, time.monotonic())
-            elif not self.arb.on_desire(last_chunk(key), msg):
-                return  # ignored: nothing new can be due
+                if msg.robot != arb.robot:
+                    self._reject(key, f"sonar for robot {msg.robot!r}")
+                    return
+                verdict = arb.on_sonar(msg.tick, msg.t, time.monotonic(), epoch=msg.epoch)
+                if verdict not in (NEW, OK):
+                    self._reject(key, f"{verdict} sonar: tick {msg.tick} epoch {msg.epoch}")
+                    return
+            elif not arb.on_desire(last_chunk(key), msg, time.monotonic()):
+                if arb.refusal is not None:
+                    self._reject(key, arb.refusal)
+                return  # nothing new can be due
             self._publish_due()
+
+    def _reject(self, key: str, reason: str) -> None:
+        if self.reject is not None:
+            self.reject(key, reason)
 
     def tick(self) -> None:
         with self.lock:
@@ -177,7 +105,12 @@ class Desk:
     def _publish_due(self) -> None:
         for verdict in self.arb.due(time.monotonic(), self.live.names):
             zbus.put(self.pubs[0], verdict.cmd)
-            zbus.put(self.pubs[1], verdict.status())
+            try:
+                zbus.put(self.pubs[1], verdict.status())
+            except Exception as exc:  # the status is information: it must not stop control
+                self.status_errors += 1
+                if self.status_errors <= 10 or self.status_errors % 100 == 0:
+                    log.warning("status of tick %d not sent: %s", verdict.cmd.tick, clip(exc))
 
 
 def main(bus: zbus.BusConfig, options: ArbiterOptions, stop: threading.Event | None = None) -> int:
@@ -188,6 +121,7 @@ def main(bus: zbus.BusConfig, options: ArbiterOptions, stop: threading.Event | N
         live = zbus.Liveliness(session, keys.alive_behaviours(robot))
         desk = Desk(live)
         inbox = zbus.Inbox((Sonar, Desire), name=f"arbiter.{robot}", on_message=desk)
+        desk.reject = inbox.reject
         subs = [
             session.declare_subscriber(keys.sonar(robot), inbox),
             session.declare_subscriber(keys.desires(robot), inbox),
@@ -197,7 +131,7 @@ def main(bus: zbus.BusConfig, options: ArbiterOptions, stop: threading.Event | N
             return 0
         deadline = options.deadline if options.deadline is not None else default_deadline(world)
         desk.start(
-            Arbiter(robot, deadline),
+            Arbiter(robot, deadline, options.require),
             zbus.publisher(session, keys.cmd(robot)),
             zbus.publisher(session, keys.arbiter_status(robot)),
         )
@@ -206,11 +140,12 @@ def main(bus: zbus.BusConfig, options: ArbiterOptions, stop: threading.Event | N
             session.liveliness().declare_token(keys.alive_controller(robot, "arbiter")),
         ]
         log.info(
-            "arbiter for %s live (%s, dt %.3f s, deadline %.3f s)",
+            "arbiter for %s live (%s, dt %.3f s, deadline %.3f s, required: %s)",
             robot,
             world.mode,
             world.dt,
             deadline,
+            ", ".join(options.require) or "none",
         )
         while not stop.wait(0.01):
             desk.tick()
@@ -224,7 +159,8 @@ def main(bus: zbus.BusConfig, options: ArbiterOptions, stop: threading.Event | N
 
 
 def cli(argv: list[str]) -> int:
-    """``brooks arbiter [--robot r0] [--deadline S]``; bad flags exit 2."""
+    """``brooks arbiter [--robot r0] [--deadline S] [--require NAME[,NAME...]]``; bad flags
+    exit 2."""
     parser = argparse.ArgumentParser(
         prog="brooks arbiter", description="resolve the behaviours' desires into commands"
     )
@@ -235,21 +171,35 @@ def cli(argv: list[str]) -> int:
         default=None,
         help="s wall per tick (default 1.0 lock-step, dt/2 real time)",
     )
+    parser.add_argument(
+        "--require",
+        action="append",
+        default=[],
+        metavar="NAME[,NAME...]",
+        help="behaviours the robot must not drive without: while one is not live or has not "
+        "answered a tick by its deadline, that tick's command is a stop (repeatable)",
+    )
     parser.add_argument("--log-level", default="INFO")
     zbus.add_bus_args(parser)
     args = parser.parse_args(argv)
     bus = zbus.bus_from_args(args, parser)
+    require = tuple(dict.fromkeys(n for item in args.require for n in item.split(",") if n))
     try:
         check_chunk(args.robot, "robot")
+        for name in require:
+            check_chunk(name, "--require name")
     except ValueError as exc:
         parser.error(str(exc))
+    if len(require) > MAX_BEHAVIOURS:
+        parser.error(f"--require: at most {MAX_BEHAVIOURS} names")
     if args.deadline is not None and not 0.0 < args.deadline <= 60.0:
         parser.error("--deadline must be in (0, 60] s")
     setup_logging(args.log_level)
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     signal.signal(signal.SIGINT, lambda *_: stop.set())
-    return main(bus, ArbiterOptions(robot=args.robot, deadline=args.deadline), stop)
+    options = ArbiterOptions(robot=args.robot, deadline=args.deadline, require=require)
+    return main(bus, options, stop)
 
 
 if __name__ == "__main__":
