@@ -27,10 +27,11 @@ from services.behaviours.base import Behaviour, Observation, Wish
 
 
 class Avoid(Behaviour):
-    """States IDLE / TURN_LEFT / TURN_RIGHT; priority 70."""
+    """States IDLE / TURN_LEFT / TURN_RIGHT; priority 70; required (the robot stops without it)."""
 
     name = "avoid"
     priority = 70
+    required = True
 
     def __init__(
         self,

@@ -8,9 +8,16 @@ Lifecycle, in order:
 
 1. ``__init__(**config)``: configuration only (numbers, seeds); no I/O, no robot knowledge.
 2. ``setup(info)``: once, with the robot's ``RobotInfo``, before the first tick.
-3. ``initialise()``: on activation (after ``setup``; again after a reset).
+3. ``initialise()``: before the first tick of every run: the runner calls it on the first
+   message it admits and again whenever a new run epoch starts (the simulator was reset or
+   restarted; ``brooks.ticks.TickGate`` says ``NEW``). Reset all per-run state here (timers,
+   targets, odometry references): the new run's tick 0 follows at once.
 4. ``update(obs) -> Wish | None``: every tick; pure, must not block; ``None`` = no opinion.
 5. ``terminate()``: once at shutdown.
+
+``required = True`` on a class marks a behaviour the robot must not drive without (avoid): the
+supervisor passes it to ``brooks arbiter --require``, and while it is dead, stalled or late the
+arbiter commands a stop.
 
 Behaviours are found by name through the ``brooks.behaviours`` entry-point group.
 """
@@ -121,22 +128,40 @@ class Wish:
             setattr(self, name, _channel(getattr(self, name)))
 
     def to_desire(
-        self, robot: str, name: str, tick: int, t: float, priority: int, state: str
+        self,
+        robot: str,
+        name: str,
+        tick: int,
+        t: float,
+        priority: int,
+        state: str,
+        epoch: int = 0,
     ) -> Desire:
-        """The wire form of this wish."""
+        """The wire form of this wish (``epoch``: the run mark of the sonar it answers)."""
         chans = {}
         for c in CHANNELS:
             val = getattr(self, c)
             if val is not None:
                 chans[c] = Channel(value=val[0], strength=min(max(val[1], 0.0), 1.0))
         return Desire(
-            robot=robot, name=name, tick=tick, t=t, priority=priority, state=state, **chans
+            robot=robot,
+            name=name,
+            tick=tick,
+            t=t,
+            priority=priority,
+            state=state,
+            epoch=epoch,
+            **chans,
         )
 
 
-def no_opinion(robot: str, name: str, tick: int, t: float, priority: int, state: str) -> Desire:
+def no_opinion(
+    robot: str, name: str, tick: int, t: float, priority: int, state: str, epoch: int = 0
+) -> Desire:
     """An explicit "no opinion" Desire: the runner still answers every tick."""
-    return Desire(robot=robot, name=name, tick=tick, t=t, priority=priority, state=state)
+    return Desire(
+        robot=robot, name=name, tick=tick, t=t, priority=priority, state=state, epoch=epoch
+    )
 
 
 class Behaviour(ABC):
@@ -144,11 +169,13 @@ class Behaviour(ABC):
 
     Subclasses set ``name`` and ``priority`` as class defaults (overridable per instance with
     the ``name`` and ``priority`` keywords) and keep ``state`` current (their FSM state's
-    name, shown on the dashboard).
+    name, shown on the dashboard). ``required`` (default False): the robot stops while this
+    behaviour is missing (see the module docstring).
     """
 
     name = "behaviour"
     priority = 50
+    required = False
 
     def __init__(self, *, name: str | None = None, priority: int | None = None):
         if name is not None:
@@ -163,7 +190,7 @@ class Behaviour(ABC):
         self.info = info
 
     def initialise(self) -> None:
-        """Called on activation; reset internal state here."""
+        """Called before the first tick of each run (and after every reset); reset state here."""
         self.state = "IDLE"
 
     @abstractmethod

@@ -5,8 +5,15 @@
 ``<ns>/<robot>/info`` (retrying until the simulator answers), then declares its liveliness
 tokens ``<ns>/alive/<NAME>.<robot>`` and ``<ns>/<robot>/alive/behaviour/<NAME>``: "live" means
 "will answer". Each tick for which it holds both odom and sonar it steps the behaviour and
-publishes ``<ns>/<robot>/desire/<NAME>``, an explicit no-opinion Desire included; this runs in
-the subscriber callback (``Stepper``), the main thread only waits for stop.
+publishes ``<ns>/<robot>/desire/<NAME>``, an explicit no-opinion Desire included, stamped with
+the sonar's run ``epoch``; this runs in the subscriber callback (``Stepper``), the main thread
+only waits for stop.
+
+Odom and sonar pass one ``brooks.ticks.TickGate``: another epoch well into its run, or a tick
+implausibly far ahead, is dropped and counted; a new epoch (the first message, a reset, a
+restarted simulator) drops the pending pairs and calls ``behaviour.initialise()`` before the new
+run's first tick is answered. Nothing from the wire can silence the runner for good: a forged
+far-future tick that got past the gate is forgotten as soon as the real ticks go on (``Pairer``).
 """
 
 from __future__ import annotations
@@ -24,6 +31,7 @@ from brooks import bus as zbus
 from brooks.keys import check_chunk
 from brooks.logs import setup_logging
 from brooks.messages import Odom, RobotInfo, Sonar
+from brooks.ticks import NEW, OK, TickGate
 from services.behaviours.base import Behaviour, Observation, load_behaviour, no_opinion, registered
 
 log = logging.getLogger("brooks.behaviour")
@@ -42,19 +50,37 @@ class RunnerOptions:
 
 
 class Pairer:
-    """Pairs odom and sonar of the same tick; the newest complete tick wins, older are dropped."""
+    """Pairs odom and sonar of the same tick; the newest complete tick wins, older are dropped.
+
+    Memory is bounded: at most ``KEEP`` unpaired messages per stream. A message up to ``STALE``
+    ticks older than the newest pair is stale (or a duplicate) and dropped; one further behind
+    means the newest pair was not believable (a forged tick ahead that got past the gate): the
+    pairer starts over rather than stay silent until the clock catches up. The simulator
+    publishes in order, so a real message is never more than a tick or two late.
+    """
+
+    KEEP = 8
+    STALE = 4
 
     def __init__(self):
         self.odom: dict[int, Odom] = {}
         self.sonar: dict[int, Sonar] = {}
         self.last_tick = -1  # newest tick handed out
 
+    def reset(self) -> None:
+        """Forget everything (a new run starts)."""
+        self.odom.clear()
+        self.sonar.clear()
+        self.last_tick = -1
+
     def add(self, msg) -> tuple[Odom, Sonar] | None:
         """Add an Odom or Sonar; return the (odom, sonar) pair once both are in for its tick."""
-        if msg.tick <= self.last_tick:
-            return None  # stale or duplicate
-        (self.odom if isinstance(msg, Odom) else self.sonar)[msg.tick] = msg
         tick = msg.tick
+        if tick <= self.last_tick:
+            if self.last_tick - tick <= self.STALE:
+                return None  # stale or duplicate
+            self.reset()  # the newest pair was implausible: follow the stream we get
+        (self.odom if isinstance(msg, Odom) else self.sonar)[tick] = msg
         if tick in self.odom and tick in self.sonar:
             pair = (self.odom.pop(tick), self.sonar.pop(tick))
             self.last_tick = tick
@@ -63,7 +89,7 @@ class Pairer:
                     del d[k]
             return pair
         for d in (self.odom, self.sonar):  # bound memory when one stream stops
-            while len(d) > 8:
+            while len(d) > self.KEEP:
                 del d[min(d)]
         return None
 
@@ -83,13 +109,17 @@ class Stepper:
     Called on Zenoh's thread (``Inbox`` ``on_message``), so the desire leaves without waking a
     second thread; the lock serialises the odom and sonar callbacks, which may run on different
     threads. Messages before ``start`` (RobotInfo not yet known) and after ``close`` are dropped.
+    Every message passes the gate first; ``NEW`` starts the behaviour afresh (``initialise``).
     """
 
-    def __init__(self, behaviour: Behaviour, robot: str):
+    def __init__(self, behaviour: Behaviour, robot: str, reject=None):
         self.behaviour, self.robot = behaviour, robot
         self.info: RobotInfo | None = None
         self.pub = None
         self.pairer = Pairer()
+        self.gate = TickGate()
+        self.reject = reject  # (key, reason) -> None: counts a refused message (Inbox.reject)
+        self.runs = 0  # runs started (initialise calls)
         self.failures = 0
         self.lock = threading.Lock()
 
@@ -101,13 +131,35 @@ class Stepper:
         with self.lock:
             self.pub = None
 
-    def __call__(self, _key: str, msg) -> None:
+    def __call__(self, key: str, msg) -> None:
         with self.lock:
             if self.pub is None:
+                return
+            if msg.robot != self.robot:
+                self._reject(key, f"for robot {msg.robot!r}")
+                return
+            verdict = self.gate.admit(msg.epoch, msg.tick)
+            if verdict == NEW:
+                self.pairer.reset()
+                self.start_run()
+            elif verdict != OK:
+                self._reject(key, f"{verdict} tick {msg.tick} of epoch {msg.epoch}")
                 return
             pair = self.pairer.add(msg)
             if pair is not None:
                 zbus.put(self.pub, self.step(*pair))
+
+    def _reject(self, key: str, reason: str) -> None:
+        if self.reject is not None:
+            self.reject(key, reason)
+
+    def start_run(self) -> None:
+        """A new run: the behaviour's per-run state goes (``initialise``; a bug is logged)."""
+        self.runs += 1
+        try:
+            self.behaviour.initialise()
+        except Exception:
+            log.exception("%s: initialise failed", self.behaviour.name)
 
     def step(self, odom: Odom, sonar: Sonar):
         """The Desire answering ``sonar.tick`` (no opinion when the behaviour has none or fails)."""
@@ -115,12 +167,14 @@ class Stepper:
         try:
             wish = b.update(Observation.from_messages(self.info, odom, sonar))
             if wish is not None:
-                return wish.to_desire(robot, name, sonar.tick, sonar.t, b.priority, b.state)
+                return wish.to_desire(
+                    robot, name, sonar.tick, sonar.t, b.priority, b.state, sonar.epoch
+                )
         except Exception:  # a behaviour bug costs one tick, not the service
             self.failures += 1
             if self.failures <= 10 or self.failures % 100 == 0:
                 log.exception("%s: update failed (#%d)", name, self.failures)
-        return no_opinion(robot, name, sonar.tick, sonar.t, b.priority, b.state)
+        return no_opinion(robot, name, sonar.tick, sonar.t, b.priority, b.state, sonar.epoch)
 
 
 def main(bus: zbus.BusConfig, options: RunnerOptions, stop: threading.Event | None = None) -> int:
@@ -130,12 +184,12 @@ def main(bus: zbus.BusConfig, options: RunnerOptions, stop: threading.Event | No
     name, robot, keys = behaviour.name, options.robot, bus.keys
     stepper = Stepper(behaviour, robot)
     inbox = zbus.Inbox((Odom, Sonar), name=f"{name}.{robot}", on_message=stepper)
+    stepper.reject = inbox.reject
     with zbus.open_session(bus) as session:
         subs, info = zbus.join_robot(session, keys, robot, inbox, stop)
         if info is None:
             return 0
-        behaviour.setup(info)
-        behaviour.initialise()
+        behaviour.setup(info)  # initialise() follows on the first message (a new run)
         stepper.start(info, zbus.publisher(session, keys.desire(robot, name)))
         tokens = [
             session.liveliness().declare_token(keys.alive(f"{name}.{robot}")),
