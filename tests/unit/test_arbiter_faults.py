@@ -3,8 +3,12 @@ required behaviours, stalls."""
 
 from __future__ import annotations
 
+import pytest
+
+from brooks.codec import encode
 from brooks.messages import Channel, Desire
 from services.arbiter.book import FORGET_S, MAX_BEHAVIOURS, Arbiter
+from services.arbiter.service import cli
 
 E1, E2 = 111, 222  # two run epochs
 
@@ -100,8 +104,6 @@ def test_names_are_checked_and_bounded():
     [v] = a.due(0.02, {"avoid"})
     status = v.status()
     assert len(status.behaviours) <= MAX_BEHAVIOURS and "avoid" in a.seen
-    from brooks.codec import encode
-
     assert len(encode(status)) < 8192  # was 68 KB per tick with 3,000 names
     # names neither live nor heard for FORGET_S are forgotten
     a.on_sonar(2, 0.2, FORGET_S + 1.0, epoch=E1)
@@ -194,3 +196,15 @@ def test_memory_stays_bounded_under_future_desires():
             a.on_desire("w", desire("w", k + j * 7), k * 0.1)
         a.due(k * 0.1, {"w"})
     assert len(a.desires) <= 3 and len(a.open) <= 1 and len(a.done) <= 128
+
+
+def test_require_flag_checks_names(capsys):
+    for bad in (
+        ["--require", "a b"],
+        ["--require", "x" * 65],
+        ["--require", ",".join(f"n{i}" for i in range(33))],
+    ):
+        with pytest.raises(SystemExit) as exc:
+            cli(bad)
+        assert exc.value.code == 2
+    assert "--require" in capsys.readouterr().err
