@@ -216,7 +216,8 @@ class FaultStack:
 # --- judging ---------------------------------------------------------------------------------
 def healthy(s: FaultStack, timeout: float = 60.0, moving: bool = True) -> int:
     """Wait until every service runs, the last 10 statuses have every behaviour answering and
-    none missing, and (``moving``) the robot moves; return the newest tick."""
+    none missing, and (``moving``) the robot moved in each of the last 3 ticks, so a fault
+    lands on a moving robot; return the newest tick."""
     since = time.monotonic()
     s.deferred.clear()
 
@@ -231,11 +232,15 @@ def healthy(s: FaultStack, timeout: float = 60.0, moving: bool = True) -> int:
             answered = {b.name for b in st.behaviours if b.answered}
             if st.missing or set(BEHAVIOURS) - answered:
                 return False
-        truth = s.tape.get("truth", since)[-20:]
-        return truth and (not moving or any(abs(t.v) > 0.005 for t in truth))
+        truth = s.tape.get("truth", since)[-3:]
+        return len(truth) == 3 and (not moving or all(is_moving(t) for t in truth))
 
     wait_for(ok, timeout, interval=0.2, what=f"a healthy, moving stack\n{s.logs()}")
     return s.tick()
+
+
+def is_moving(t: Truth) -> bool:
+    return abs(t.v) > 0.005 or abs(t.w) > 0.005
 
 
 def is_stop(c: Command) -> bool:
@@ -249,10 +254,12 @@ def assert_no_collision(s: FaultStack, since: float) -> None:
     assert not hits, f"collision ticks {hits[:10]}"
 
 
-def assert_ramp_down(truth: list[Truth], k0: int, v0: float, w0: float, k_rest: int) -> None:
+def assert_ramp_down(truth: list[Truth], k0: int, v0: float, w0: float, k_rest: int) -> int:
     """From tick ``k0`` on the robot slows at least as fast as the model's deceleration from
-    (v0, w0), and is at rest from ``k_rest``."""
+    (v0, w0), and is at rest from ``k_rest``; returns the first tick from which it stayed at
+    rest (-1: never, within ``truth``)."""
     m = PEOPLEBOT
+    rest = -1
     for t in truth:
         if t.tick < k0:
             continue
@@ -265,6 +272,9 @@ def assert_ramp_down(truth: list[Truth], k0: int, v0: float, w0: float, k_rest: 
         )
         if t.tick >= k_rest:
             assert abs(t.v) < STILL and abs(t.w) < STILL, f"tick {t.tick}: still moving: {t}"
+        still = abs(t.v) < STILL and abs(t.w) < STILL
+        rest = (t.tick if rest < 0 else rest) if still else -1
+    return rest
 
 
 def speeds_at(truth: list[Truth], k: int) -> tuple[float, float]:

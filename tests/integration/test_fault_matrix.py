@@ -98,7 +98,12 @@ def test_required_avoid_lost_stops_the_robot(stack, sig):
     assert_every_tick_commanded(s, since, k_sig + 1, k_back + 20)
     truth = s.tape.get("truth", since, k_miss - 2, k_back)
     v0, w0 = speeds_at(truth, k_miss)
-    assert_ramp_down(truth, k_miss, v0, w0, k_miss + REQUIRED_STOP_TICKS)
+    assert max(v0, w0) > 0.005, f"the robot was not moving when avoid was lost: {truth[:3]}"
+    rest = assert_ramp_down(truth, k_miss, v0, w0, k_miss + REQUIRED_STOP_TICKS)
+    print(
+        f"avoid {sig.name}: lost at tick {k_sig}, missing from {k_miss}, stops until {k_back}, "
+        f"v0 {v0:.3f} m/s w0 {w0:.3f} rad/s, at rest from {rest} ({rest - k_miss} ticks)"
+    )
     if sig == signal.SIGSTOP:
         assert k_back - k_miss > REQUIRED_STOP_TICKS, "the stop was too short to judge"
     wait_for(
@@ -144,6 +149,7 @@ def test_optional_behaviour_lost_robot_drives_on(stack, name, sig):
     forced = [st.tick for st in s.tape.get("status", since, k_sig, k_back + 20) if st.missing]
     assert len(forced) <= 5, f"ticks forced to a stop while {name} was away: {forced[:20]}"
     assert_every_tick_commanded(s, since, k_sig + 1, k_back + 20)
+    print(f"{name} {sig.name}: lost at tick {k_sig}, answers again at {k_back}, forced {forced}")
     if sig == signal.SIGSTOP:
         assert s.table()[name].pid == row.pid and s.table()[name].restarts == row.restarts
     assert_no_collision(s, since)
@@ -177,7 +183,12 @@ def test_arbiter_lost_watchdog_stops_the_robot(stack, sig):
         assert k_end - c > WATCHDOG_STOP_TICKS, f"outage ticks {c}-{k_end}: too short to judge"
     truth = s.tape.get("truth", since, c, k_end)
     v0, w0 = speeds_at(truth, c + WATCHDOG_TICKS)
-    assert_ramp_down(truth, c + WATCHDOG_TICKS, v0, w0, c + WATCHDOG_STOP_TICKS)
+    assert max(v0, w0) > 0.005, f"the robot was not moving when the watchdog fired: {truth[:3]}"
+    rest = assert_ramp_down(truth, c + WATCHDOG_TICKS, v0, w0, c + WATCHDOG_STOP_TICKS)
+    print(
+        f"arbiter {sig.name}: newest command tick {c}, none until {k_end}, "
+        f"v0 {v0:.3f} m/s w0 {w0:.3f} rad/s, at rest from {rest} ({rest - c} ticks)"
+    )
     k_back = s.tape.get("cmd", resumed, k_end)[0].tick
     assert_every_tick_commanded(s, resumed, k_back, k_back + 20)
     assert_no_collision(s, since)
@@ -208,6 +219,7 @@ def test_passive_service_lost_robot_drives_on(stack, name, sig):
         assert before - MAP_SLACK <= after <= before + grown, (
             f"map points {before} before, {after} after ({s.logs(('mapper',))})"
         )
+        print(f"mapper {sig.name}: map points {before} before, {after} after")
     else:
         wait_for(s.viewer_answers, 30, what=f"the dashboard answering\n{s.logs(('viewer',))}")
     k_end = s.tick()
@@ -254,6 +266,10 @@ def test_sim_sigstop_time_stands_still_then_control_resumes(stack):
     wait_for(lambda: s.tape.get("cmd", resumed, first.tick), 30, what="commands again")
     c = s.tape.get("cmd", resumed, first.tick)[0]
     assert c.tick <= first.tick + SLACK_TICKS, f"first command after SIGCONT at tick {c.tick}"
+    print(
+        f"sim SIGSTOP: last tick {before.tick}, next {first.tick}, first command {c.tick}, "
+        f"{len(burst)} ticks in the first second"
+    )
     assert_every_tick_commanded(s, resumed, c.tick, c.tick + 20)
     assert_no_collision(s, since)
     check_deferred(s)
@@ -285,7 +301,8 @@ def test_sim_sigkill_restarts_in_a_new_epoch(stack):
     wait_for(commanded, 30, what=f"commands of epoch {epoch}\n{s.logs(('arbiter', 'avoid'))}")
     c1 = commanded()[0].tick
     assert c1 <= k0 + RESTART_TICKS, f"first tick {k0}, first command of the epoch at {c1}"
-    s.wait_tick(c1 + 30)
+    print(f"sim SIGKILL: epoch {old} -> {epoch}, first tick {k0}, first command {c1}")
+    s.wait_tick(c1 + 32)  # the command of c1 + 30 follows its truth
     ticks = {c.tick for c in commanded() if c.tick <= c1 + 30}
     assert ticks == set(range(c1, c1 + 31)), f"uncommanded: {set(range(c1, c1 + 31)) - ticks}"
     assert_no_collision(s, since)
@@ -321,6 +338,10 @@ def test_supervisor_sigstop_router_frozen_watchdog_stops_the_robot(stack):
     reach = v0 * (WATCHDOG_TICKS + SLACK_TICKS + 1) * DT + v0**2 / (2 * PEOPLEBOT.trans_decel)
     moved = math.hypot(first.x - before.x, first.y - before.y)
     assert moved <= reach + 0.01, f"moved {moved:.3f} m, the watchdog allows {reach:.3f} m"
+    print(
+        f"supervisor SIGSTOP: ticks {before.tick} -> {first.tick} unseen, first command {c}, "
+        f"{len(idle)} at rest before it, moved {moved:.3f} m (allowed {reach:.3f}, v0 {v0:.3f})"
+    )
     assert_every_tick_commanded(s, resumed, c, c + 20)
     after = s.table()
     assert {n: r.restarts for n, r in after.items()} == {n: r.restarts for n, r in table.items()}, (
@@ -338,17 +359,16 @@ def test_supervisor_sigkill_takes_every_child_with_it(stack):
     healthy(s)
     pids = [r.pid for r in s.table().values() if r.pid]
     assert len(pids) == len(SERVICES) and process_of(s.ns)
-    s.signal("supervisor", signal.SIGKILL)
+    _, at = s.signal("supervisor", signal.SIGKILL)
     assert s.proc.wait(10) == -signal.SIGKILL
-    wait_for(
-        lambda: not process_of(s.ns), 15, what=f"no process left of {s.ns}: {process_of(s.ns)}"
-    )
+    wait_for(lambda: not process_of(s.ns), 15, what=f"no process left naming {s.ns}")
     assert not [p for p in pids if proc_state(p) not in ("", "Z")]
+    print(f"supervisor SIGKILL: {len(pids)} children gone {time.monotonic() - at:.2f} s after")
 
 
 def test_no_collision_tick_throughout(stack):
     """Across every fault above, and between them, the robot never touched anything."""
     truth = stack.tape.get("truth")
-    assert len(truth) > 1000, f"only {len(truth)} ticks recorded"
+    assert len(truth) > 300, f"only {len(truth)} ticks recorded"  # 16 faults, >= 20 ticks each
     hits = sorted({(t.epoch, t.tick) for t in truth if t.collided})
     assert not hits, f"collision ticks (epoch, tick): {hits[:20]}"
