@@ -45,6 +45,7 @@ TOKEN_TIMEOUT_S = 30.0
 """s to wait for a started service's liveliness token (or a killed one's to go)."""
 REQUEST_TIMEOUT_S = 60.0
 """s to wait for the supervisor's answer (a swap waits up to 20 s for the new behaviour)."""
+RESTARTED = "was restarted by the supervisor"
 SIGNALS = {"sigstop": signal.SIGSTOP, "sigcont": signal.SIGCONT, "sigkill": signal.SIGKILL}
 
 
@@ -101,7 +102,7 @@ class TableWatch:
         self.kinds = {r.name: r.kind for r in rows}
         self.restarts = {r.name: r.restarts for r in rows}
         self.busy: set[str] = set()
-        self.faults: dict[tuple[str, str], list] = {}  # (service, what) -> [first step, count]
+        self.faults: dict[tuple[str, str], list] = {}  # (service, what) -> [first, count, last]
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._loop, daemon=True, name="table-watch")
@@ -119,8 +120,10 @@ class TableWatch:
             self.poll()
 
     def fault(self, service: str, what: str, step: int, count: int = 1) -> None:
-        entry = self.faults.setdefault((service, what), [step, 0])
+        """Note a fault seen at ``step``; ``count``: restarts (for the others: polls)."""
+        entry = self.faults.setdefault((service, what), [step, 0, step])
         entry[1] += count
+        entry[2] = step
 
     def expect(self, service: str, state: str | None, kind: str = "") -> None:
         """The state the scenario now wants for ``service`` (None: it left the table)."""
@@ -156,11 +159,20 @@ class TableWatch:
                 if want == "running" and name not in present and name not in self.busy:
                     self.fault(name, "left the service table, not by the scenario", step)
 
+    def restarts_seen(self) -> int:
+        """Restarts the scenario did not ask for."""
+        return sum(n for (_, what), (_, n, _) in self.faults.items() if what == RESTARTED)
+
     def lines(self) -> list[tuple[int, str, str]]:
-        """(first step, service, what) of every fault, with its count when above one."""
+        """(first step, service, what) of every fault: with the number of restarts, or the
+        ticks over which a state was seen."""
         out = []
-        for (service, what), (step, count) in self.faults.items():
-            out.append((step, service, what + (f" ({count} times)" if count > 1 else "")))
+        for (service, what), (first, count, last) in self.faults.items():
+            if what == RESTARTED:
+                more = f" ({count} times)" if count > 1 else ""
+            else:
+                more = f" (seen to tick {last})" if last > first else ""
+            out.append((first, service, what + more))
         return sorted(out)
 
 

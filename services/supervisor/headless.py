@@ -147,9 +147,7 @@ def report(result: dict, scenario: Scenario, rec, watch, driver, wall: float, dt
     m["seed"], m["mode"], m["map"] = opts.seed, opts.mode, opts.map
     m["ticks_recorded"] = len({t.tick for t in truth})
     m["resets_seen"] = max(len(rec.segments) - 1, 0)
-    m["service_restarts"] = sum(
-        n for (_, what), (_, n) in watch.faults.items() if what.startswith("was restarted")
-    )
+    m["service_restarts"] = watch.restarts_seen()
     faults = watch.lines() + status_faults(status, rec.robots, ticks, excuses(driver.fired, ticks))
     m["faults"] = [{"tick": k, "service": s, "what": w} for k, s, w in sorted(faults)]
     m["events"] = [dict(f.row(), **window_counts(rec, f)) for f in driver.fired]

@@ -77,10 +77,15 @@ def test_soak_ten_thousand_ticks_of_kills_swaps_and_resets(tmp_path):
     log = proc.stdout + proc.stderr
     m = json.loads((out / "metrics.json").read_text())
     events = m["events"]
+    windows = {}  # op -> longest window [tick, done + SETTLE_TICKS], ticks
+    for e in events:
+        windows[e["op"]] = max(windows.get(e["op"], 0), e["done"] + SETTLE_TICKS - e["tick"] + 1)
     print(
         f"soak: {wall:.1f} s wall, {m['wall_time_s']:.1f} s from resume to tick {TICKS}; "
-        f"lag max {max(e['lag'] for e in events)}, event windows max "
-        f"{max(e['done'] - e['tick'] for e in events) + SETTLE_TICKS} ticks"
+        f"lag max {max(e['lag'] for e in events)} ticks; longest window per op {windows}; "
+        f"uncommanded in windows {sum(e['uncommanded'] for e in events)}, late "
+        f"{sum(e['late'] for e in events)}; missing-required ticks {m['ticks_missing_required']}; "
+        f"min clearance {m['min_clearance_m']:.3f} m; share {m['behaviour_share']}"
     )
     assert proc.returncode == 0, log[-4000:]
     assert m["faults"] == [], m["faults"]

@@ -235,12 +235,14 @@ class _Sup:
 
 
 class _Rec:
-    step = 50
+    def __init__(self):
+        self.step = 50
 
 
 def test_the_table_watch_reports_what_the_scenario_did_not_ask_for():
     sup = _Sup([_row("sim", kind="sim"), _row("avoid"), _row("follow"), _row("wander")])
-    watch = TableWatch(sup, _Rec())
+    rec = _Rec()
+    watch = TableWatch(sup, rec)
     watch.poll()
     assert watch.faults == {}
     watch.expect("wander", "stopped")  # a scheduled kill
@@ -251,12 +253,14 @@ def test_the_table_watch_reports_what_the_scenario_did_not_ask_for():
         _row("wander", "stopped"),
     ]
     watch.poll()
+    rec.step = 60
     watch.poll()
+    assert watch.restarts_seen() == 1
     assert watch.lines() == [
         (50, "avoid", "was restarted by the supervisor"),
-        (50, "follow", "stalled (its process is stopped by a signal) (2 times)"),
+        (50, "follow", "stalled (its process is stopped by a signal) (seen to tick 60)"),
     ]
     sup.rows = sup.rows[:2]  # follow and wander leave the table; only follow is a fault
     watch.poll()
-    assert (50, "follow", "left the service table, not by the scenario") in watch.lines()
+    assert (60, "follow", "left the service table, not by the scenario") in watch.lines()
     assert not any(s == "wander" for _, s, _ in watch.lines())
