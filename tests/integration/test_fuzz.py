@@ -5,7 +5,8 @@ real process on its own router. The test then sends random bytes, wrong types, N
 values, oversized payloads, far-future ticks, foreign epochs and odd names to every key the
 services read and every queryable they serve, plus a burst of liveliness tokens with odd names.
 Afterwards: no service died or restarted, the robot did not move, each service's memory grew by
-at most ``RSS_BOUND_MB``, and each answers a valid request.
+at most ``RSS_BOUND_MB`` over the first measured round (after a warm-up round) and at most
+``LEAK_BOUND_MB`` over a second one, and each answers a valid request.
 """
 
 from __future__ import annotations
@@ -43,9 +44,12 @@ from brooks.messages import (
 )
 from brooks.procs import free_port
 
+WARM_UP = 2_000
 MESSAGES = 10_500
 RSS_BOUND_MB = 40.0
-"""MB one service's resident memory may grow over the whole fuzz (see docs/reliability.md)."""
+"""MB one service's resident memory may grow over round 2 (see docs/reliability.md)."""
+LEAK_BOUND_MB = 5.0
+"""MB it may grow over round 3, the same messages again: what a leak would add."""
 
 ODD_NAMES = [
     "",
@@ -227,7 +231,7 @@ def test_fuzz_every_key_and_queryable(stack):
     wait_for(lambda: newest(s, keys.arbiter_status("r0"), ArbiterStatus), 60, what="control")
     before = stack.table()
     pids = {name: row.pid for name, row in before.items()}
-    rss0 = {name: rss_mb(pid) for name, pid in pids.items()}
+    rss_start = {name: rss_mb(pid) for name, pid in pids.items()}
     truth0 = newest(s, keys.truth("r0"), Truth)
     odom0 = newest(s, keys.odom("r0"), Odom)
     sonar0 = newest(s, keys.sonar("r0"), Sonar)
@@ -267,27 +271,41 @@ def test_fuzz_every_key_and_queryable(stack):
         (keys.map_snapshot("r0"), None),
     ]
     pubs = {k: bus.publisher(s, k) for k in samples}
-    sent = asked = unanswered = 0
-    for i in range(MESSAGES):
-        key = rng.choice(list(samples))
-        sample = samples[key]
-        roll = rng.random()
-        if roll < 0.25 or sample is None:
-            payload = random_bytes(rng)
-        elif roll < 0.97:
-            payload = mutate(sample)
-        else:
-            payload = os.urandom(rng.choice([70 << 10, 1 << 20, 3 << 20]))  # oversized
-        pubs[key].put(payload)
-        sent += 1
-        if i % 50 == 0:  # the queryables, with hostile requests
-            qkey, good = rng.choice(queries)
-            payload = mutate(good) if good is not None and rng.random() < 0.7 else random_bytes(rng)
-            replies = [r for r in s.get(qkey, payload=payload, timeout=5.0) if r.ok is not None]
-            asked, unanswered = asked + 1, unanswered + (not replies)
-            sent += 1
-        if i % 2000 == 0:
-            time.sleep(0.2)
+    counts = {"sent": 0, "asked": 0, "unanswered": 0}
+
+    def blast(n: int) -> None:
+        for i in range(n):
+            key = rng.choice(list(samples))
+            sample = samples[key]
+            roll = rng.random()
+            if roll < 0.25 or sample is None:
+                payload = random_bytes(rng)
+            elif roll < 0.97:
+                payload = mutate(sample)
+            else:
+                payload = os.urandom(rng.choice([70 << 10, 1 << 20, 3 << 20]))  # oversized
+            pubs[key].put(payload)
+            counts["sent"] += 1
+            if i % 50 == 0:  # the queryables, with hostile requests
+                qkey, good = rng.choice(queries)
+                hostile = good is not None and rng.random() < 0.7
+                payload = mutate(good) if hostile else random_bytes(rng)
+                replies = [r for r in s.get(qkey, payload=payload, timeout=5.0) if r.ok is not None]
+                counts["asked"] += 1
+                counts["unanswered"] += not replies
+            if i % 2000 == 0:
+                time.sleep(0.2)
+
+    # Round 1 warms up what every process pays once (Zenoh's first query replies and large
+    # payloads cost a queryable some tens of MB once: docs/reliability.md); round 2 is measured.
+    blast(WARM_UP)
+    time.sleep(1.0)
+    rss0 = {name: rss_mb(pid) for name, pid in pids.items()}
+    blast(MESSAGES)
+    time.sleep(1.0)
+    rss1 = {name: rss_mb(pid) for name, pid in pids.items()}
+    blast(MESSAGES)  # round 3: a leak would grow again; a one-off step does not
+    sent, asked, unanswered = counts["sent"], counts["asked"], counts["unanswered"]
     hostile_requests = [
         SupervisorRequest(op="start", name="avoid." + "r" * 300),
         SupervisorRequest(op="start", name="avoid./../../../../outside"),
@@ -316,7 +334,7 @@ def test_fuzz_every_key_and_queryable(stack):
     time.sleep(1.0)
     for t in tokens:
         t.undeclare()
-    assert sent >= 10_000
+    assert sent >= 2 * MESSAGES + WARM_UP
     assert unanswered == 0, f"{unanswered} of {asked} hostile requests got no answer"
     # "logs/avoid./../../../../outside.log" would land four folders above the log folder
     outside = stack.log_path.parent.parent.parent / "outside.log"
@@ -333,9 +351,14 @@ def test_fuzz_every_key_and_queryable(stack):
     assert moved < 0.005 and abs(truth1.theta - truth0.theta) < 0.01, (truth0, truth1)
 
     # memory stayed bounded
-    growth = {n: rss_mb(pid) - rss0[n] for n, pid in pids.items()}
-    print("RSS growth, MB:", {n: round(g, 1) for n, g in growth.items()})
+    rss2 = {n: rss_mb(pid) for n, pid in pids.items()}
+    growth = {n: rss1[n] - rss0[n] for n in pids}
+    again = {n: rss2[n] - rss1[n] for n in pids}
+    print("RSS over round 1 (warm-up), MB:", {n: round(rss0[n] - rss_start[n], 1) for n in pids})
+    print("RSS over round 2, MB:", {n: round(g, 1) for n, g in growth.items()})
+    print("RSS over round 3, MB:", {n: round(g, 1) for n, g in again.items()})
     assert max(growth.values()) < RSS_BOUND_MB, growth
+    assert max(again.values()) < LEAK_BOUND_MB, again
 
     # every service answers a valid request
     status = bus.request(s, keys.sim_control(), SimControl(op="status"), Reply, timeout=5)
