@@ -134,6 +134,7 @@ class FaultStack:
         ]
         self.collided: set[tuple[int, int]] = set()  # (epoch, tick) of every collision seen
         self.deferred: list[str] = []  # failed side checks, asserted at the end of a test
+        self.broken = False  # set when the stack did not come back healthy after a fault
 
     # --- looking -------------------------------------------------------------------------------
     def table(self) -> dict:
@@ -218,6 +219,8 @@ def healthy(s: FaultStack, timeout: float = 60.0, moving: bool = True) -> int:
     """Wait until every service runs, the last 10 statuses have every behaviour answering and
     none missing, and (``moving``) the robot moved in each of the last 3 ticks, so a fault
     lands on a moving robot; return the newest tick."""
+    assert not s.broken, "the stack did not recover from an earlier fault (see that test)"
+    assert s.proc.poll() is None, f"brooks up exited with {s.proc.returncode}\n{s.logs()}"
     since = time.monotonic()
     s.deferred.clear()
 
@@ -235,7 +238,14 @@ def healthy(s: FaultStack, timeout: float = 60.0, moving: bool = True) -> int:
         truth = s.tape.get("truth", since)[-3:]
         return len(truth) == 3 and (not moving or all(is_moving(t) for t in truth))
 
-    wait_for(ok, timeout, interval=0.2, what=f"a healthy, moving stack\n{s.logs()}")
+    if not wait_until(ok, timeout):
+        s.broken = True  # the later faults fail at once instead of waiting here each
+        table = {n: (r.state, r.restarts) for n, r in s.table().items()}
+        last = s.tape.newest("status")
+        raise AssertionError(
+            f"no healthy, moving stack within {timeout:.0f} s: table {table}, last status "
+            f"{last}, last truth {s.tape.newest('truth')}\n{s.logs()}"
+        )
     return s.tick()
 
 

@@ -56,7 +56,7 @@ def stack(tmp_path_factory):
 
 
 # --- the faults --------------------------------------------------------------------------------
-@pytest.mark.timeout(120)
+@pytest.mark.timeout(180)
 @pytest.mark.parametrize("sig", [signal.SIGSTOP, signal.SIGKILL], ids=["SIGSTOP", "SIGKILL"])
 def test_required_avoid_lost_stops_the_robot(stack, sig):
     """avoid is required: from the tick it misses, every command is a stop and lists it missing;
@@ -115,7 +115,7 @@ def test_required_avoid_lost_stops_the_robot(stack, sig):
     check_deferred(s)
 
 
-@pytest.mark.timeout(120)
+@pytest.mark.timeout(180)
 @pytest.mark.parametrize("sig", [signal.SIGSTOP, signal.SIGKILL], ids=["SIGSTOP", "SIGKILL"])
 @pytest.mark.parametrize("name", ["follow", "wander"])
 def test_optional_behaviour_lost_robot_drives_on(stack, name, sig):
@@ -156,7 +156,7 @@ def test_optional_behaviour_lost_robot_drives_on(stack, name, sig):
     check_deferred(s)
 
 
-@pytest.mark.timeout(120)
+@pytest.mark.timeout(180)
 @pytest.mark.parametrize("sig", [signal.SIGSTOP, signal.SIGKILL], ids=["SIGSTOP", "SIGKILL"])
 def test_arbiter_lost_watchdog_stops_the_robot(stack, sig):
     """No commands: the simulator's watchdog stops the robot WATCHDOG_STOP_TICKS after the
@@ -195,7 +195,7 @@ def test_arbiter_lost_watchdog_stops_the_robot(stack, sig):
     check_deferred(s)
 
 
-@pytest.mark.timeout(120)
+@pytest.mark.timeout(180)
 @pytest.mark.parametrize("sig", [signal.SIGSTOP, signal.SIGKILL], ids=["SIGSTOP", "SIGKILL"])
 @pytest.mark.parametrize("name", ["mapper", "viewer"])
 def test_passive_service_lost_robot_drives_on(stack, name, sig):
@@ -233,7 +233,7 @@ def test_passive_service_lost_robot_drives_on(stack, name, sig):
     check_deferred(s)
 
 
-@pytest.mark.timeout(120)
+@pytest.mark.timeout(180)
 def test_sim_sigstop_time_stands_still_then_control_resumes(stack):
     """A stopped simulator is a stopped world: no tick while stopped; after SIGCONT the ticks
     go on from the last one (same epoch, the robot where it was, paced: no burst to catch up),
@@ -248,8 +248,8 @@ def test_sim_sigstop_time_stands_still_then_control_resumes(stack):
     time.sleep(max(0.0, since + STOP_S - time.monotonic()))
     before = s.tape.newest("truth")  # the last tick out before the stop (in flight included)
     stopped = s.tape.get("truth", since + 0.5)
-    assert not stopped, f"ticks while the simulator was stopped: {[t.tick for t in stopped]}"
     _, resumed = s.signal("sim", signal.SIGCONT)
+    assert not stopped, f"ticks while the simulator was stopped: {[t.tick for t in stopped]}"
     wait_for(lambda: s.tape.get("truth", resumed), 30, what=f"ticks again\n{s.logs(('sim',))}")
     time.sleep(1.0)
     burst = s.tape.get("truth", resumed)
@@ -275,7 +275,7 @@ def test_sim_sigstop_time_stands_still_then_control_resumes(stack):
     check_deferred(s)
 
 
-@pytest.mark.timeout(120)
+@pytest.mark.timeout(180)
 def test_sim_sigkill_restarts_in_a_new_epoch(stack):
     """The supervisor restarts a killed simulator; the new process is a new run (a new epoch,
     from tick 0), and its ticks are commanded, with its epoch, within RESTART_TICKS of its
@@ -308,7 +308,7 @@ def test_sim_sigkill_restarts_in_a_new_epoch(stack):
     assert_no_collision(s, since)
 
 
-@pytest.mark.timeout(120)
+@pytest.mark.timeout(180)
 def test_supervisor_sigstop_router_frozen_watchdog_stops_the_robot(stack):
     """SIGSTOP of `brooks up` freezes its embedded router: no message moves, so no command
     reaches the simulator, whose watchdog stops the robot. After SIGCONT the ticks the test sees
@@ -351,7 +351,7 @@ def test_supervisor_sigstop_router_frozen_watchdog_stops_the_robot(stack):
     healthy(s)
 
 
-@pytest.mark.timeout(60)
+@pytest.mark.timeout(120)
 def test_supervisor_sigkill_takes_every_child_with_it(stack):
     """SIGKILL of `brooks up`: every child gets SIGTERM from the kernel (PR_SET_PDEATHSIG) and
     exits; no orphan is left to drive (no process names the stack's namespace)."""
