@@ -11,6 +11,7 @@ docs/reliability.md lists every row with its promise.
 from __future__ import annotations
 
 import math
+import os
 import signal
 import time
 
@@ -360,9 +361,13 @@ def test_supervisor_sigkill_takes_every_child_with_it(stack):
     pids = [r.pid for r in s.table().values() if r.pid]
     assert len(pids) == len(SERVICES) and process_of(s.ns)
     _, at = s.signal("supervisor", signal.SIGKILL)
-    assert s.proc.wait(10) == -signal.SIGKILL
-    wait_for(lambda: not process_of(s.ns), 15, what=f"no process left naming {s.ns}")
-    assert not [p for p in pids if proc_state(p) not in ("", "Z")]
+    try:
+        assert s.proc.wait(10) == -signal.SIGKILL
+        wait_for(lambda: not process_of(s.ns), 15, what=f"no process left naming {s.ns}")
+        assert not [p for p in pids if proc_state(p) not in ("", "Z")]
+    finally:  # orphans (the failure) must not outlive the test
+        for pid in process_of(s.ns):
+            os.kill(pid, signal.SIGKILL)
     print(f"supervisor SIGKILL: {len(pids)} children gone {time.monotonic() - at:.2f} s after")
 
 
