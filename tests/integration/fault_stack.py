@@ -7,7 +7,7 @@ and the protocol:
 
 - a stop command or a stale command ramps the robot down at trans_decel 0.6 m/s^2 from at most
   max_vel 0.75 m/s (12.5 ticks) and rot_decel 1.74 rad/s^2 from at most 1.74 rad/s (10 ticks):
-  ``RAMP_TICKS`` = 13, plus one tick because Truth.v is the mean over the tick just stepped;
+  13 ticks, plus one because Truth.v is the mean over the tick just stepped: ``RAMP_TICKS`` 14;
 - the simulator's watchdog stops a robot whose newest command is 0.5 s old: ``WATCHDOG_TICKS`` 5;
 - ``SLACK_TICKS`` 3: ticks that may already be answered when a signal lands (the test sees a
   tick's truth a moment after the behaviours see its sonar), and a command that reaches the
@@ -26,8 +26,6 @@ import time
 import urllib.request
 import uuid
 from pathlib import Path
-
-from conftest import wait_for
 
 from brooks import bus
 from brooks.messages import (
@@ -66,7 +64,8 @@ RESTART_TICKS = 5
 """A restarted simulator's first tick to the first command of its new epoch (the protocol says
 one tick; 5 leaves room for the services' subscriptions to see the new process's first sonar)."""
 MAP_SLACK = 200
-"""Map points a mapper restart may lose: its last unsaved batches (5 ticks x 16 sonars each)."""
+"""Map points a mapper restart may lose: its last unsaved batches (a batch is 5 ticks of at most
+16 echoes each)."""
 STILL = 1e-6  # m/s, rad/s: Truth v and w below this are a robot at rest
 SERVICES = ("sim", "mapper", "avoid", "follow", "wander", "arbiter", "viewer")
 BEHAVIOURS = ("avoid", "follow", "wander")
@@ -132,7 +131,6 @@ class FaultStack:
                 ("pose", keys.map_pose("r0")),
             )
         ]
-        self.collided: set[tuple[int, int]] = set()  # (epoch, tick) of every collision seen
         self.deferred: list[str] = []  # failed side checks, asserted at the end of a test
         self.broken = False  # set when the stack did not come back healthy after a fault
 
@@ -165,7 +163,10 @@ class FaultStack:
         return last.tick if last else -1
 
     def wait_tick(self, k: int, timeout: float = 60.0) -> None:
-        wait_for(lambda: self.tick() >= k, timeout, what=f"tick {k}\n{self.logs()}")
+        if not wait_until(lambda: self.tick() >= k, timeout):
+            raise AssertionError(
+                f"no tick {k} within {timeout:.0f} s (at {self.tick()})\n{self.logs()}"
+            )
 
     def map_points(self) -> int | None:
         replies = bus.request(
@@ -215,10 +216,10 @@ class FaultStack:
 
 
 # --- judging ---------------------------------------------------------------------------------
-def healthy(s: FaultStack, timeout: float = 60.0, moving: bool = True) -> int:
+def healthy(s: FaultStack, timeout: float = 60.0) -> int:
     """Wait until every service runs, the last 10 statuses have every behaviour answering and
-    none missing, and (``moving``) the robot moved in each of the last 3 ticks, so a fault
-    lands on a moving robot; return the newest tick."""
+    none missing, and the robot moved in each of the last 3 ticks, so a fault lands on a moving
+    robot; return the newest tick."""
     assert not s.broken, "the stack did not recover from an earlier fault (see that test)"
     assert s.proc.poll() is None, f"brooks up exited with {s.proc.returncode}\n{s.logs()}"
     since = time.monotonic()
@@ -236,7 +237,7 @@ def healthy(s: FaultStack, timeout: float = 60.0, moving: bool = True) -> int:
             if st.missing or set(BEHAVIOURS) - answered:
                 return False
         truth = s.tape.get("truth", since)[-3:]
-        return len(truth) == 3 and (not moving or all(is_moving(t) for t in truth))
+        return len(truth) == 3 and all(is_moving(t) for t in truth)
 
     if not wait_until(ok, timeout):
         s.broken = True  # the later faults fail at once instead of waiting here each
@@ -260,7 +261,6 @@ def is_stop(c: Command) -> bool:
 def assert_no_collision(s: FaultStack, since: float) -> None:
     truth = s.tape.get("truth", since)
     hits = [t.tick for t in truth if t.collided]
-    s.collided |= {(t.epoch, t.tick) for t in truth if t.collided}
     assert not hits, f"collision ticks {hits[:10]}"
 
 
@@ -340,7 +340,8 @@ def restarted(s: FaultStack, name: str, restarts: int, old_pid: int) -> None:
         row = s.table().get(name)
         return row and row.restarts == restarts + 1 and row.state == "running" and row.pid
 
-    wait_for(done, 30, interval=0.2, what=f"{name} restarted\n{s.logs(('up', name))}")
+    if not wait_until(done, 30):
+        raise AssertionError(f"{name} not restarted: {s.table().get(name)}\n{s.logs(('up', name))}")
     assert s.table()[name].pid != old_pid
 
 
