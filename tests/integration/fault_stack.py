@@ -63,6 +63,10 @@ WATCHDOG_STOP_TICKS = WATCHDOG_TICKS + REQUIRED_STOP_TICKS
 RESTART_TICKS = 5
 """A restarted simulator's first tick to the first command of its new epoch (the protocol says
 one tick; 5 leaves room for the services' subscriptions to see the new process's first sonar)."""
+RESUME_TICKS = 5
+"""A simulator SIGSTOPped for 3 s: its last tick seen before to its first seen after SIGCONT.
+The tick in flight when the stop landed, and any sent before its lapsed session is back, are
+lost on the bus (1 in every run measured); a simulator that ran on would skip 30."""
 MAP_SLACK = 200
 """Map points a mapper restart may lose: its last unsaved batches (a batch is 5 ticks of at most
 16 echoes each)."""

@@ -22,6 +22,7 @@ from fault_stack import (
     MAP_SLACK,
     REQUIRED_STOP_TICKS,
     RESTART_TICKS,
+    RESUME_TICKS,
     SERVICES,
     SLACK_TICKS,
     STILL,
@@ -256,9 +257,7 @@ def test_sim_sigstop_time_stands_still_then_control_resumes(stack):
     burst = s.tape.get("truth", resumed)
     first = burst[0]
     assert first.epoch == before.epoch, "SIGSTOP is not a new run"
-    # the tick in flight when the stop landed, and any sent before the stopped process's
-    # session is back, are lost on the bus (1 in every run measured); running on would skip 30
-    assert before.tick < first.tick <= before.tick + RESTART_TICKS, (
+    assert before.tick < first.tick <= before.tick + RESUME_TICKS, (
         f"tick {before.tick} before the stop, {[t.tick for t in burst]} after"
     )
     # paced at 10 ticks/s, 1 s holds about 10 ticks; catching up on 3 s would send 40
