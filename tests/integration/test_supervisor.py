@@ -168,6 +168,12 @@ def test_live_operations(stack):
     assert out.returncode == 1 and "no service named" in out.stderr
     out = stack.ctl("swap", "follow", "rm -rf /", check=False)
     assert out.returncode == 1 and "not a registered behaviour" in out.stderr
+    # avoid is required (the arbiter is told so): swapping it out would stop the robot
+    arbiter = Path(f"/proc/{stack.table()['arbiter'][3]}/cmdline").read_bytes().split(b"\0")
+    assert arbiter[arbiter.index(b"--require") + 1] == b"avoid"
+    out = stack.ctl("swap", "avoid", "cruise", check=False)
+    assert out.returncode == 1 and "required" in out.stderr and "stops" in out.stderr
+    assert "avoid" in stack.table() and "cruise" in stack.table()  # cruise: the earlier swap
 
     # brooks down: everything exits, no orphans
     table = stack.table()
