@@ -220,10 +220,10 @@ class FaultStack:
 
 
 # --- judging ---------------------------------------------------------------------------------
-def healthy(s: FaultStack, timeout: float = 60.0) -> int:
+def healthy(s: FaultStack, timeout: float = 60.0, turning: bool = False) -> int:
     """Wait until every service runs, the last 10 statuses have every behaviour answering and
-    none missing, and the robot moved in each of the last 3 ticks, so a fault lands on a moving
-    robot; return the newest tick."""
+    none missing, and the robot moved (``turning``: turned at over 0.2 rad/s) in each of the
+    last 3 ticks, so a fault lands on a moving robot; return the newest tick."""
     assert not s.broken, "the stack did not recover from an earlier fault (see that test)"
     assert s.proc.poll() is None, f"brooks up exited with {s.proc.returncode}\n{s.logs()}"
     since = time.monotonic()
@@ -241,8 +241,12 @@ def healthy(s: FaultStack, timeout: float = 60.0) -> int:
             if st.missing or set(BEHAVIOURS) - answered:
                 return False
         truth = s.tape.get("truth", since)[-3:]
+        if turning:
+            return len(truth) == 3 and all(abs(t.w) > 0.2 for t in truth)
         return len(truth) == 3 and all(is_moving(t) for t in truth)
 
+    if turning:  # wander turns after each 0.5-1.5 m leg at 0.05 m/s: up to 30 s apart
+        timeout = max(timeout, 90.0)
     if not wait_until(ok, timeout):
         s.broken = True  # the later faults fail at once instead of waiting here each
         table = {n: (r.state, r.restarts) for n, r in s.table().items()}

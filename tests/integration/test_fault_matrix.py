@@ -64,7 +64,7 @@ def test_required_avoid_lost_stops_the_robot(stack, sig):
     """avoid is required: from the tick it misses, every command is a stop and lists it missing;
     the robot is at rest REQUIRED_STOP_TICKS later; it drives again once avoid answers."""
     s = stack
-    healthy(s)
+    healthy(s, turning=sig == signal.SIGSTOP)  # SIGSTOP lands on a turn: the rotation ramp
     since, row = time.monotonic(), s.table()["avoid"]
     k_sig, _ = s.signal("avoid", sig)
     if sig == signal.SIGSTOP:
@@ -164,7 +164,7 @@ def test_arbiter_lost_watchdog_stops_the_robot(stack, sig):
     """No commands: the simulator's watchdog stops the robot WATCHDOG_STOP_TICKS after the
     newest command; after SIGCONT or the restart commands flow on every tick again."""
     s = stack
-    healthy(s)
+    healthy(s, turning=sig == signal.SIGSTOP)  # SIGSTOP lands on a turn: the rotation ramp
     since, row = time.monotonic(), s.table()["arbiter"]
     k_sig, at = s.signal("arbiter", sig)
     if sig == signal.SIGSTOP:
