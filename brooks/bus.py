@@ -117,8 +117,30 @@ def bus_from_args(args: argparse.Namespace, parser: argparse.ArgumentParser) -> 
     )
 
 
+MAX_MESSAGE = (8 << 20) + (64 << 10)
+"""bytes: the largest Zenoh message any Brooks process takes in (``transport/link/rx/
+max_message_size``; Zenoh's default is 1 GiB). A larger one is dropped by the first Brooks
+process that reassembles it, the router included, so it never reaches the services. 8 MiB of
+payload plus 64 KiB for key and headers: the largest Brooks payload (``MAX_BYTES`` of MapPoints
+and MapLines) fits; a single 16 MiB message already stalls a Brooks router for 5 s
+(docs/protocol.md "Zenoh limits", ``bench/bench_sessions.py``)."""
+
+LIMITS = {
+    "transport/shared_memory/enabled": "false",
+    "transport/link/rx/max_message_size": str(MAX_MESSAGE),
+}
+"""Zenoh settings every Brooks process gets (``--cfg`` overrides still win). Shared memory off:
+Zenoh maps every sending process's 16 MiB SHM pool into each receiver and never unmaps it
+(about 19 MB of RSS per sending process, for ever), and an SHM message is not fragmented, so
+``max_message_size`` would not bound it. Brooks runs on loopback TCP; SHM is negotiated, so a
+receiver with it off makes every sender fall back to TCP."""
+
+
 def zenoh_config(bus: BusConfig) -> zenoh.Config:
-    """Translate a BusConfig into a zenoh.Config (JSON5 values, see zenoh-viser-notes)."""
+    """Translate a BusConfig into a zenoh.Config (JSON5 values, see zenoh-viser-notes).
+
+    Every process, router or not, gets the ``LIMITS`` (bounds on what the bus takes in).
+    """
     conf = zenoh.Config()
     conf.insert_json5("mode", json.dumps(bus.mode))
     if bus.connect:
@@ -134,6 +156,8 @@ def zenoh_config(bus: BusConfig) -> zenoh.Config:
         conf.insert_json5("listen/endpoints", json.dumps(bus.listen))
     conf.insert_json5("scouting/multicast/enabled", json.dumps(bus.multicast))
     conf.insert_json5("transport/link/tx/lease", str(LEASE_MS))
+    for key, value in LIMITS.items():
+        conf.insert_json5(key, value)
     for key, value in bus.overrides.items():
         conf.insert_json5(key, value)
     return conf
