@@ -26,7 +26,7 @@ from brooks.codec import DecodeError, decode, encode, max_bytes
 from brooks.logs import clip
 from brooks.messages import Desire, ServiceInfo, SupervisorReply, SupervisorRequest
 from brooks.procs import Child
-from services.supervisor.ready import TokenWatch
+from services.supervisor.ready import TokenWatch, resume_when_ready
 from services.supervisor.table import (
     ServiceSpec,
     arbiter_required,
@@ -79,6 +79,7 @@ class Supervisor:
         self.requests: queue.Queue = queue.Queue(MAX_QUEUED)
         self.stop = threading.Event()
         self.watch: TokenWatch | None = None  # set by run(); None: no ``silent`` state
+        self.session: zenoh.Session | None = None  # set by run() once the stack has started
         self._lock = threading.RLock()
 
     # process control -----------------------------------------------------------------------
@@ -96,6 +97,11 @@ class Supervisor:
         slot.state = "running"
         self._update_wanted()
         log.info("started %s (pid %d)", name, slot.child.pid)
+        if slot.spec.kind == "sim" and self.session is not None and "lockstep" in args:
+            # a lock-step sim starts paused: resume one started into a running stack
+            running = [s.spec for s in self.slots.values() if s.state == "running"]
+            resume = (self.session, self.keys, running, 120.0, self.stop)
+            threading.Thread(target=resume_when_ready, args=resume, daemon=True).start()
 
     def _update_wanted(self) -> None:
         if self.watch is not None:
@@ -352,6 +358,7 @@ class Supervisor:
             self.start_all()
             if on_ready is not None:
                 on_ready(self)
+            self.session = session
             while not self.stop.is_set():
                 try:
                     self._serve_one(self.requests.get(timeout=0.1))
