@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import field
+
 from brooks.codec import message
 
 
@@ -32,18 +34,23 @@ class ServiceInfo:
     kind: str  # "sim", "behaviour", "arbiter", "mapper", "viewer"
     impl: str  # for behaviours, the registered behaviour name it runs
     pid: int  # 0 when not running
-    state: str  # "running", "stopped", "backoff", "failed"
+    state: (
+        str  # running, stopped, backoff, exited, stalled (stopped by a signal), silent (no token)
+    )
     restarts: int
     uptime_s: float
 
 
 @message
 class SupervisorRequest:
-    """``list``, ``kill``, ``start``, ``restart``, ``swap`` (name -> impl) or ``down``."""
+    """``list``, ``kill``, ``start``, ``restart``, ``swap`` (name -> impl) or ``down``.
+
+    ``params`` (``start`` only): the behaviour's ``KEY=VALUE`` parameters, as ``--param``."""
 
     op: str
     name: str = ""
     impl: str = ""
+    params: list[str] = field(default_factory=list)
 
 
 @message

@@ -15,7 +15,7 @@ import threading
 from brooks import bus
 from brooks.logs import clip
 from brooks.messages import SupervisorReply, SupervisorRequest
-from services.supervisor.table import MAX_PARAMS, encode_params, parse_params
+from services.supervisor.table import MAX_PARAMS, parse_params
 
 CONNECT_TIMEOUT_S = 1.0
 """s to reach the router before saying that no stack is running."""
@@ -124,14 +124,14 @@ def _run(
         parser.error(f"--timeout {args.timeout}: must be positive")
     cfg = bus.bus_from_args(args, parser)
     cfg.connect_timeout = CONNECT_TIMEOUT_S
-    impl = getattr(args, "impl", "")
-    if command == "start":
-        try:
-            parse_params(encode_params(args.param))
-        except ValueError as exc:
-            parser.error(str(exc))
-        impl = encode_params(args.param)  # the start request carries its params in ``impl``
-    req = SupervisorRequest(op=op, name=getattr(args, "name", ""), impl=impl)
+    params = list(getattr(args, "param", None) or [])
+    try:
+        parse_params(params)
+    except ValueError as exc:
+        parser.error(str(exc))
+    req = SupervisorRequest(
+        op=op, name=getattr(args, "name", ""), impl=getattr(args, "impl", ""), params=params
+    )
     try:
         kind, value = call_interruptibly(cfg, req, args.timeout)
     except KeyboardInterrupt:

@@ -306,7 +306,7 @@ class Supervisor:
         elif req.op == "restart":
             message = self.restart(req.name)
         elif req.op == "start":
-            message = self.start(req.name, parse_params(req.impl))
+            message = self.start(req.name, parse_params(req.params))
         else:
             message = self.swap(req.name, req.impl)
         return self._fit(SupervisorReply(ok=True, message=message, services=self.table()))

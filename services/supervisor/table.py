@@ -141,16 +141,10 @@ def with_params(spec: ServiceSpec, params: dict[str, str]) -> ServiceSpec:
     return replace(spec, args=tuple(args))
 
 
-def encode_params(params: list[str]) -> str:
-    """``KEY=VALUE`` items as the one text ``brooks start`` sends in the request's ``impl``
-    field (one item a line); ``parse_params`` reads it back."""
-    return "\n".join(params)
-
-
-def parse_params(text: str) -> dict[str, str]:
-    """``KEY=VALUE`` lines -> dict; ValueError (short message) for anything malformed."""
+def parse_params(items: list[str]) -> dict[str, str]:
+    """``KEY=VALUE`` items -> dict; ValueError (short message) for anything malformed."""
     out: dict[str, str] = {}
-    lines = [ln for ln in (text or "").split("\n") if ln]
+    lines = list(items)
     if len(lines) > MAX_PARAMS:
         raise ValueError(f"{len(lines)} parameters, at most {MAX_PARAMS}")
     for line in lines:

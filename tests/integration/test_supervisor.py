@@ -265,7 +265,7 @@ def test_hostile_requests_are_answered_and_change_nothing(small_stack, tmp_path)
         encode(SupervisorRequest(op="start", name="wander.r7")),  # robot r7 does not exist
         encode(SupervisorRequest(op="kill", name="wander/../sim")),
         encode(SupervisorRequest(op="swap", name="wander", impl="a" * 4000)),
-        encode(SupervisorRequest(op="start", name="follow", impl="k=v\n" * 100)),
+        encode(SupervisorRequest(op="start", name="follow", params=["k=v"] * 100)),
         msgpack.packb({"type": "x" * 5000, "op": "list"}),  # the 5,000-character type tag
         msgpack.packb({"type": "SupervisorRequest", "op": ["list"]}),
         msgpack.packb({"type": "SupervisorRequest", "op": "list", "extra": 1}),

@@ -144,8 +144,12 @@ def _supervisor(tmp_path, table=None, robots=1):
 
 
 def _ask(sup, op, name="", impl=""):
+    """One request; for ``start``, ``impl`` holds its parameters, one ``KEY=VALUE`` a line."""
     from brooks.messages import SupervisorRequest
 
+    if op == "start":
+        params = [line for line in impl.split("\n") if line]
+        return sup.handle(SupervisorRequest(op=op, name=name, params=params))
     return sup.handle(SupervisorRequest(op=op, name=name, impl=impl))
 
 
@@ -216,15 +220,9 @@ def test_require_lists_only_required_classes(monkeypatch):
 
 
 def test_params_round_trip_and_merge():
-    from services.supervisor.table import (
-        encode_params,
-        parse_params,
-        spec_params,
-        with_params,
-    )
+    from services.supervisor.table import parse_params, spec_params, with_params
 
-    text = encode_params(["setpoint=0.6", "side=left"])
-    assert parse_params(text) == {"setpoint": "0.6", "side": "left"}
+    assert parse_params(["setpoint=0.6", "side=left"]) == {"setpoint": "0.6", "side": "left"}
     spec = build_table(StackOptions(params={"follow": {"setpoint": "0.5", "gain": "2"}}))[3]
     assert spec.name == "follow"
     merged = with_params(spec, {"setpoint": "0.7"})
@@ -234,7 +232,7 @@ def test_params_round_trip_and_merge():
     )
     for bad in ("k=" + "v" * 201, "k=a\tb", "1x=2", "=3"):
         with pytest.raises(ValueError):
-            parse_params(bad)
+            parse_params([bad])
 
 
 def test_process_names_are_the_liveliness_tokens():
