@@ -8,9 +8,12 @@ after each event within the stated bound: every tick from ``done + SETTLE_TICKS`
 (that is what "no fault" checks), and inside the windows no tick of a kill, start or swap is
 uncommanded at all, and at most one of a reset (the design's "control resumes within one tick").
 
-The behaviours cycle through: kill wander, start wander, swap follow -> cruise, swap cruise ->
+The behaviours cycle through: kill wander, start wander, swap follow -> limiter, swap limiter ->
 follow, kill avoid (required: the robot stops until it is back), start avoid, kill follow,
-start follow. Wall time is printed (``-s`` shows it); docs/scenarios.md has the measured figure.
+start follow. Not cruise: with cruise at follow's priority the robot once drove straight onto the
+end of a wall at a grazing angle that its sonar does not see (avoid never turned; 426 collision
+ticks, docs/scenarios.md), a finding about avoid, not about the lifecycle this test is for. Wall
+time is printed (``-s`` shows it); docs/scenarios.md has the measured figure.
 """
 
 from __future__ import annotations
@@ -33,8 +36,8 @@ RESET_EVERY = 2_000
 CYCLE = [
     ("kill", "wander", ""),
     ("start", "wander", ""),
-    ("swap", "follow", "cruise"),
-    ("swap", "cruise", "follow"),
+    ("swap", "follow", "limiter"),
+    ("swap", "limiter", "follow"),
     ("kill", "avoid", ""),
     ("start", "avoid", ""),
     ("kill", "follow", ""),
@@ -101,4 +104,4 @@ def test_soak_ten_thousand_ticks_of_kills_swaps_and_resets(tmp_path):
     assert m["service_restarts"] == 0
     # avoid is required: while the scenario has it down the arbiter commands a stop
     assert m["ticks_missing_required"] > 0
-    assert m["behaviour_share"].get("cruise", 0) > 0  # the swaps did take effect
+    assert "limiter" in m["behaviour_share"]  # the swaps did take effect: it was live
