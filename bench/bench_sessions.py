@@ -4,8 +4,9 @@ Plain zenoh-python processes over loopback TCP (free port, multicast off, no Bro
 so the figures are Zenoh's own. ``--config zenoh`` gives the receivers Zenoh's defaults (plus
 Brooks' 2 s lease); ``--config brooks`` gives them ``brooks.bus.zenoh_config`` (its ``LIMITS``).
 Either way every receiver process runs with Brooks' ``ZENOH_RUNTIME`` thread layout, as Brooks
-processes do (``--runtime zenoh`` drops it). The sending side always uses Zenoh's defaults: it
-stands for an outside process, which Brooks does not configure.
+processes do (``--runtime zenoh`` drops it; ``--router-runtime`` sets the router's alone). The
+sending side always uses Zenoh's defaults: it stands for an outside process, which Brooks
+does not configure.
 
 - ``sessions``: a router and a subscriber (client) on ``bench/**``; then N short-lived sending
   processes, each opening a session, putting ``--msgs`` payloads of ``--size`` bytes and
@@ -139,13 +140,15 @@ REL = zenoh.Reliability.RELIABLE
 class Setup:
     """Child processes of one measurement; receivers get ``which`` config and ``runtime``."""
 
-    def __init__(self, port: int, which: str, runtime: str):
+    def __init__(self, port: int, which: str, runtime: str, router_runtime: str | None = None):
         self.port, self.which, self.runtime = port, which, runtime
+        self.router_runtime = router_runtime or runtime
         self.procs: dict[str, subprocess.Popen] = {}
 
-    def env(self, receiver: bool) -> dict[str, str]:
+    def env(self, receiver: bool, role: str = "") -> dict[str, str]:
         env = {k: v for k, v in os.environ.items() if k != "ZENOH_RUNTIME"}
-        if receiver and self.runtime == "brooks":
+        runtime = self.router_runtime if role == "router" else self.runtime
+        if receiver and runtime == "brooks":
             env["ZENOH_RUNTIME"] = bus.RUNTIME
         return env
 
@@ -157,7 +160,7 @@ class Setup:
         for role in roles:
             p = subprocess.Popen(
                 self.argv(role, self.which), stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                text=True, env=self.env(True),
+                text=True, env=self.env(True, role),
             )  # fmt: skip
             self.procs[role] = p
             if p.stdout.readline().strip() != "ready":
@@ -208,9 +211,9 @@ def sessions(n: int, size: int, msgs: int, which: str, runtime: str) -> dict:
             "router_growth_per_session_mb": (rows[-1][1] - rows[1][1]) / max(1, n - 1)}  # fmt: skip
 
 
-def stall(count: int, size: int, which: str, runtime: str, wait: float) -> dict:
+def stall(count: int, size: int, which: str, runtime: str, wait: float, router_rt=None) -> dict:
     """Largest heartbeat gap (s) around ``count`` puts of ``size`` bytes on r0/odom."""
-    setup = Setup(free_port(), which, runtime)
+    setup = Setup(free_port(), which, runtime, router_rt)
     try:
         setup.start("router", "behaviour", "hbsub", "hbpub")
         with zenoh.open(config("client", setup.port, which)) as ctl:
@@ -248,6 +251,9 @@ def main() -> None:
     ap.add_argument("what", choices=["sessions", "stall"])
     ap.add_argument("--config", choices=["brooks", "zenoh"], default="brooks")
     ap.add_argument("--runtime", choices=["brooks", "zenoh"], default="brooks")
+    ap.add_argument(
+        "--router-runtime", choices=["brooks", "zenoh"], default=None, help="default: --runtime"
+    )
     ap.add_argument("--n", type=int, default=10, help="sending sessions (sessions)")
     ap.add_argument("--msgs", type=int, default=5, help="puts per sending session (sessions)")
     ap.add_argument("--count", type=int, default=2, help="puts on r0/odom (stall)")
@@ -258,11 +264,13 @@ def main() -> None:
     if a.what == "sessions":
         out = sessions(a.n, a.size or (1 << 20), a.msgs, a.config, a.runtime)
     else:
-        out = stall(a.count, a.size or (10 << 20), a.config, a.runtime, a.wait)
+        size = a.size or (10 << 20)
+        out = stall(a.count, size, a.config, a.runtime, a.wait, a.router_runtime)
     if a.json:
         print(json.dumps(out))
         return
-    print(f"{a.what}: receivers' config {a.config}, runtime {a.runtime}")
+    rt = f"runtime {a.runtime}, router's {a.router_runtime or a.runtime}"
+    print(f"{a.what}: receivers' config {a.config}, {rt}")
     for k, v in out.items():
         if isinstance(v, list):
             v = " ".join(f"{x:.0f}" for x in v)
