@@ -189,7 +189,8 @@ def test_arbiter_lost_watchdog_stops_the_robot(stack, sig):
     rest = assert_ramp_down(truth, c + WATCHDOG_TICKS, v0, w0, c + WATCHDOG_STOP_TICKS)
     print(
         f"arbiter {sig.name}: newest command tick {c}, none until {k_end}, "
-        f"v0 {v0:.3f} m/s w0 {w0:.3f} rad/s, at rest from {rest} ({rest - c} ticks)"
+        f"v0 {v0:.3f} m/s w0 {w0:.3f} rad/s, "
+        + (f"at rest from {rest} ({rest - c} ticks)" if rest >= 0 else "commanded before rest")
     )
     k_back = s.tape.get("cmd", resumed, k_end)[0].tick
     assert_every_tick_commanded(s, resumed, k_back, k_back + 20)
