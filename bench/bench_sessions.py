@@ -41,6 +41,8 @@ import zenoh  # noqa: E402
 from brooks import bus  # noqa: E402
 
 ODOM_KEY = "r0/odom"
+CFG_ENV = "BROOKS_BENCH_CFG"
+"""Extra Zenoh settings (JSON object KEY -> JSON5) for ``--config brooks`` (``--cfg`` flags)."""
 
 
 def free_port() -> int:
@@ -57,6 +59,7 @@ def config(role: str, port: int, which: str) -> zenoh.Config:
     else:
         b = bus.BusConfig(connect=[endpoint], connect_timeout=10.0)
     if which == "brooks":
+        b.overrides = json.loads(os.environ.get(CFG_ENV, "{}"))
         return bus.zenoh_config(b)
     conf = zenoh.Config()  # Zenoh's defaults, with only the endpoints and multicast off
     conf.insert_json5("mode", json.dumps(b.mode))
@@ -259,8 +262,12 @@ def main() -> None:
     ap.add_argument("--count", type=int, default=2, help="puts on r0/odom (stall)")
     ap.add_argument("--size", type=int, default=None, help="payload bytes")
     ap.add_argument("--wait", type=float, default=8.0, help="s to watch after the puts (stall)")
+    ap.add_argument(
+        "--cfg", action="append", default=[], metavar="KEY:JSON5", help="for --config brooks"
+    )
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args()
+    os.environ[CFG_ENV] = json.dumps(dict(item.split(":", 1) for item in a.cfg))
     if a.what == "sessions":
         out = sessions(a.n, a.size or (1 << 20), a.msgs, a.config, a.runtime)
     else:
