@@ -185,9 +185,14 @@ class Setup:
                 p.wait()
 
 
-def ask(session: zenoh.Session, key: str):
-    for reply in session.get(key, timeout=10):
-        return json.loads(reply.ok.payload.to_bytes())
+def ask(session: zenoh.Session, key: str, tries: int = 5):
+    """The answer of the one queryable on ``key``; retried, since a fresh session may not
+    have learnt the route yet."""
+    for _ in range(tries):
+        for reply in session.get(key, timeout=5):
+            if reply.ok is not None:
+                return json.loads(reply.ok.payload.to_bytes())
+        time.sleep(1.0)
     raise RuntimeError(f"no reply on {key}")
 
 
