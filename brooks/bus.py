@@ -191,8 +191,14 @@ def peer_bus(port: int, namespace: str = DEFAULT_NAMESPACE) -> BusConfig:
 
 
 def open_session(bus: BusConfig) -> zenoh.Session:
-    """Open a session; use it as ``with open_session(bus) as session:``."""
-    os.environ.setdefault("ZENOH_RUNTIME", RUNTIME)  # read once, when the first session opens
+    """Open a session; use it as ``with open_session(bus) as session:``.
+
+    Zenoh reads its thread layout once, when a process opens its first session: a router keeps
+    Zenoh's own layout (on Brooks' one-thread layout a router forwarding a large message froze
+    every link for 5 s: docs/protocol.md, "Zenoh limits"), so a process that embeds a router
+    opens it first; every other process gets ``RUNTIME``."""
+    if bus.mode != "router":
+        os.environ.setdefault("ZENOH_RUNTIME", RUNTIME)
     return zenoh.open(zenoh_config(bus))
 
 

@@ -62,7 +62,7 @@ class MapSnapshot:
     lines: list[float]
     epoch: int = 0
 
-    MAX_BYTES = 64 << 20
+    MAX_BYTES = 8 << 20  # the transport's limit (brooks.bus.MAX_MESSAGE) less headroom
 
     def validate(self):
         if len(self.xy) % 2 or len(self.lines) % 4:

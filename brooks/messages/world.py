@@ -42,7 +42,7 @@ class WorldInfo:
     dt: float  # s, control period
     mode: str  # "realtime" or "lockstep"
 
-    MAX_BYTES = 16 << 20
+    MAX_BYTES = 8 << 20  # the transport's limit (brooks.bus.MAX_MESSAGE) less headroom
 
     def validate(self):
         if len(self.walls) % 4 or len(self.points) % 2:

@@ -31,11 +31,6 @@ def test_every_kind_of_process_gets_the_limits():
         assert setting(conf, "transport/link/rx/max_message_size") == bus.MAX_MESSAGE, b.mode
 
 
-# Classes whose codec MAX_BYTES is still above the transport bound (a change asked of their
-# owners: 8 << 20; measured real sizes are about 1 MB, docs/protocol.md "Zenoh limits").
-ABOVE_THE_BOUND = {"MapSnapshot", "WorldInfo"}
-
-
 def test_every_brooks_message_fits_and_zenohs_default_is_lowered():
     import zenoh
 
@@ -46,8 +41,7 @@ def test_every_brooks_message_fits_and_zenohs_default_is_lowered():
     classes = registered()
     assert "MapLines" in classes and max_bytes(classes["MapLines"]) == 8 << 20
     for name, cls in classes.items():
-        if name not in ABOVE_THE_BOUND:
-            assert max_bytes(cls) + (64 << 10) <= bus.MAX_MESSAGE, name
+        assert max_bytes(cls) + (64 << 10) <= bus.MAX_MESSAGE, name
 
 
 def test_an_override_still_wins():
