@@ -272,6 +272,7 @@ def test_fuzz_every_key_and_queryable(stack):
     ]
     pubs = {k: bus.publisher(s, k) for k in samples}
     counts = {"sent": 0, "asked": 0, "unanswered": 0}
+    silent: list = []  # queryables that gave no answer
 
     def blast(n: int) -> None:
         for i in range(n):
@@ -292,7 +293,9 @@ def test_fuzz_every_key_and_queryable(stack):
                 payload = mutate(good) if hostile else random_bytes(rng)
                 replies = [r for r in s.get(qkey, payload=payload, timeout=5.0) if r.ok is not None]
                 counts["asked"] += 1
-                counts["unanswered"] += not replies
+                if not replies:
+                    counts["unanswered"] += 1
+                    silent.append(qkey.rsplit("/", 2)[-2:])
             if i % 2000 == 0:
                 time.sleep(0.2)
 
@@ -335,7 +338,7 @@ def test_fuzz_every_key_and_queryable(stack):
     for t in tokens:
         t.undeclare()
     assert sent >= 2 * MESSAGES + WARM_UP
-    assert unanswered == 0, f"{unanswered} of {asked} hostile requests got no answer"
+    assert unanswered == 0, f"{unanswered} of {asked} hostile requests got no answer: {silent}"
     # "logs/avoid./../../../../outside.log" would land four folders above the log folder
     outside = stack.log_path.parent.parent.parent / "outside.log"
     assert not outside.exists(), f"a request name became a path: {outside}"
