@@ -8,17 +8,17 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from conftest import corpus_map
 
 from services.arbiter.inprocess import run
 
-MAPS = Path(__file__).resolve().parents[3] / "shared" / "maps"
-WORLDS = ["arena", *(str(MAPS / m) for m in ("triangle.map", "ActivMediaLab.map", "office.map"))]
+WORLDS = ["arena", "triangle.map", "ActivMediaLab.map", "office.map"]  # built-in, then corpus
 
 
 @pytest.mark.timeout(120)
 @pytest.mark.parametrize("world", WORLDS, ids=lambda w: Path(w).stem)
 def test_keeps_clear_and_every_behaviour_wins(world):
-    s = run(world, ticks=6000, seed=1)
+    s = run(world if world == "arena" else str(corpus_map(world)), ticks=6000, seed=1)
     assert s.ticks == 6000
     assert s.collisions == 0
     assert s.min_clearance >= 0.10, f"min clearance {s.min_clearance:.3f} m at {s.worst_tick}"
