@@ -32,6 +32,10 @@ MAX_STR = 4096
 MAX_NAME = 64
 """Longest robot id, behaviour name or state name (fields named ``robot`` everywhere)."""
 
+MAX_FLOAT = 1e15
+"""Largest magnitude of a float field (the sim time of tick 2**53 at 10 Hz fits): no real
+value comes near, and the bound keeps arithmetic on outside numbers (squares, sums) finite."""
+
 MAX_INT = 2**53
 """Largest magnitude of an integer field (exact as a float, so JSON and numpy agree)."""
 
@@ -107,8 +111,8 @@ def _check_float(v: Any, path: str) -> float:
         if isinstance(v, bool) or not isinstance(v, (int, float)):
             raise DecodeError(f"{path}: expected a number, got {type(v).__name__}")
         v = float(v)
-    if not math.isfinite(v):
-        raise DecodeError(f"{path}: not finite ({v})")
+    if not -MAX_FLOAT <= v <= MAX_FLOAT:  # NaN fails this too
+        raise DecodeError(f"{path}: not finite or beyond +-1e15 ({v})")
     return v
 
 
@@ -161,7 +165,8 @@ def _check_list_shell(v: Any, path: str) -> list:
 def _check_float_list(v: Any, path: str) -> list[float]:
     v = _check_list_shell(v, path)
     if all(type(x) is float for x in v) and math.isfinite(sum(v)):
-        return v  # the common case: already floats, all finite, no copy
+        if not v or (max(v) <= MAX_FLOAT and min(v) >= -MAX_FLOAT):
+            return v  # the common case: already floats, all finite and in range, no copy
     return [_check_float(x, f"{path}[{i}]") for i, x in enumerate(v)]
 
 

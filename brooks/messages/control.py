@@ -77,6 +77,10 @@ class Desire:
     def validate(self):
         if len(self.name) > MAX_NAME or len(self.state) > MAX_NAME:
             raise DecodeError(f"name or state longer than {MAX_NAME} characters")
+        for name, limit in _CHANNEL_LIMITS:
+            ch = getattr(self, name)
+            if ch is not None and abs(ch.value) > limit:
+                raise DecodeError(f"{name}: {ch.value} is absurd (limit {limit:g})")
 
     @property
     def has_opinion(self) -> bool:
@@ -91,6 +95,17 @@ class Desire:
                 self.max_rot_vel,
             )
         )
+
+
+_CHANNEL_LIMITS = (
+    ("vel", ABSURD_VEL),
+    ("heading", ABSURD_HEADING),
+    ("rot_vel", ABSURD_ROT_VEL),
+    ("max_vel", ABSURD_VEL),
+    ("max_neg_vel", ABSURD_VEL),
+    ("max_rot_vel", ABSURD_ROT_VEL),
+)
+"""A desire's channel beyond these could only make an absurd command: refused as a Command is."""
 
 
 @message

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 from brooks.codec import DecodeError, message
 
+MAX_RANGE = 100.0
+"""m: the longest sonar range a Sonar may claim (real ones are 5 m)."""
+
 
 @message
 class Sonar:
@@ -20,6 +23,8 @@ class Sonar:
     epoch: int = 0  # the simulator's run mark (docs/protocol.md, "Run epochs")
 
     def validate(self):
+        if not 0.0 < self.max_range <= MAX_RANGE:
+            raise DecodeError(f"max_range: {self.max_range} m outside (0, {MAX_RANGE}]")
         if not 1 <= len(self.ranges) <= 64:
             raise DecodeError(f"ranges: {len(self.ranges)} readings, expected 1-64")
         if not all(0.0 <= r <= self.max_range for r in self.ranges):

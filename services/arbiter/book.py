@@ -33,6 +33,7 @@ import logging
 import time
 from dataclasses import dataclass, field
 
+from brooks.codec import DecodeError
 from brooks.keys import is_chunk
 from brooks.logs import clip
 from brooks.messages import ArbiterStatus, BehaviourStatus, Command, Desire
@@ -228,17 +229,13 @@ class Arbiter:
         res = resolve(got.values())
         missing = [n for n in self.require if n not in got]
         if missing:
-            cmd = Command(
-                robot=self.robot,
-                tick=tick,
-                t=t,
-                v=0.0,
-                rot_vel=0.0,
-                source="arbiter",
-                epoch=self.epoch,
-            )
+            cmd = _stop(self.robot, tick, t, self.epoch)
         else:
-            cmd = res.command(self.robot, tick, t, source="arbiter", epoch=self.epoch)
+            try:
+                cmd = res.command(self.robot, tick, t, source="arbiter", epoch=self.epoch)
+            except DecodeError as exc:  # desires are checked, but a tick must never stay open
+                log.error("tick %d: the resolution is no valid command (%s): stop", tick, exc)
+                cmd = _stop(self.robot, tick, t, self.epoch)
         self._note(tick, live, got, missing)
         seen = {n: (e[0], e[1]) for n, e in self.seen.items()}
         verdict = Verdict(cmd, res, got, frozenset(live), seen, missing, self.require)
@@ -273,3 +270,8 @@ class Arbiter:
             del self.seen[name]
         for name in [n for n in self.late if n not in self.seen and n not in self.live]:
             del self.late[name]
+
+
+def _stop(robot: str, tick: int, t: float, epoch: int) -> Command:
+    """The stop command for a tick: v = 0, rot_vel = 0."""
+    return Command(robot=robot, tick=tick, t=t, v=0.0, rot_vel=0.0, source="arbiter", epoch=epoch)

@@ -26,7 +26,7 @@ import pytest
 from conftest import wait_for
 
 from brooks import bus
-from brooks.codec import encode, registered
+from brooks.codec import decode, encode, registered
 from brooks.messages import (
     ArbiterStatus,
     Clock,
@@ -132,6 +132,11 @@ class Mutator:
             for k in ("x", "y"):
                 if k in plain:
                     plain[k] = rng.choice([1e6, -50.0, 1e15])
+            for k in ("vel", "rot_vel", "max_vel"):  # a desire for an absurd but finite motion
+                if k in plain:
+                    plain[k] = {"value": rng.choice([1e12, 50.0, -1e300]), "strength": 1.0}
+            if "max_range" in plain:
+                plain["max_range"] = rng.choice([1e300, 1e9, -1.0])
             plain["epoch"], plain["tick"] = self.epoch, self.tick + 1
         else:  # not a map at all
             return msgpack.packb(junk_value(rng))
@@ -322,14 +327,15 @@ def test_fuzz_every_key_and_queryable(stack):
         replies = bus.request(s, keys.supervisor(), req, SupervisorReply, timeout=10)
         assert replies and not replies[0].ok, (req, replies)
         sent += 1
-    for req in (
-        SimControl(op="teleport", robot="r0", x=1e200, y=0.0),
-        SimControl(op="teleport", robot="r0", x=-50.0, y=-50.0),
-        SimControl(op="o" * 4000),
-        SimControl(op="teleport", robot="r" * 60),
+    far = {"type": "SimControl", "op": "teleport", "robot": "r0", "x": 1e200, "y": 0.0}
+    for payload in (
+        msgpack.packb(far),  # the codec refuses it: no SimControl can carry it
+        encode(SimControl(op="teleport", robot="r0", x=-50.0, y=-50.0)),
+        encode(SimControl(op="o" * 4000)),
+        encode(SimControl(op="teleport", robot="r" * 60)),
     ):
-        replies = bus.request(s, keys.sim_control(), req, Reply, timeout=10)
-        assert replies and not replies[0].ok, (req, replies)
+        replies = [r for r in s.get(keys.sim_control(), payload=payload, timeout=10) if r.ok]
+        assert replies and not decode(replies[0].ok.payload.to_bytes(), Reply).ok, payload[:80]
         sent += 1
     tokens = [
         s.liveliness().declare_token(keys.alive_behaviour("r0", f"ghost{i}")) for i in range(100)

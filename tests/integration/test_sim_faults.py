@@ -18,7 +18,7 @@ import pytest
 from brooks import bus
 from brooks.codec import DecodeError, decode, encode
 from brooks.mapfile import load_map
-from brooks.messages import Clock, Command, Reply, SimControl, Truth
+from brooks.messages import Clock, Command, Reply, Truth
 from brooks.ticks import AHEAD
 from services.sim.options import SimOptions
 from services.sim.service import SimService
@@ -222,7 +222,9 @@ HOSTILE = {
         {"type": "SimControl", "op": "teleport", "robot": "r" * 300}
     ),
     "NaN teleport": msgpack.packb({"type": "SimControl", "op": "teleport", "x": math.nan}),
-    "teleport to 1e200": encode(SimControl(op="teleport", robot="r0", x=1e200, y=1.0)),
+    "teleport to 1e200": msgpack.packb(
+        {"type": "SimControl", "op": "teleport", "robot": "r0", "x": 1e200, "y": 1.0}
+    ),
     "unknown field": msgpack.packb({"type": "SimControl", "op": "status", "evil": 1}),
     "op not a string": msgpack.packb({"type": "SimControl", "op": 5}),
     "another message": encode(Reply(ok=True, message="pause")),
@@ -248,7 +250,7 @@ def test_hostile_control_requests_are_answered_and_the_sim_survives(router, clie
         assert 0 < len(reply.message) <= 300, f"{what}: reply of {len(reply.message)} chars"
         assert child.alive(), f"{what} killed the simulator"
     fields = status(client, router)  # still answers, and counted what it refused
-    assert int(fields["bad_requests"]) == len(HOSTILE) - 3  # three decode, then fail checks
+    assert int(fields["bad_requests"]) == len(HOSTILE) - 1  # the 4,000-char op decodes, then fails
     assert fields["tick"] == "0" and fields["paused"] == "True"
     log = child.log_path.read_text()
     assert max(len(line) for line in log.splitlines()) < 1000  # no 5,000-char line in the log
@@ -260,7 +262,7 @@ def test_teleports_outside_the_world_or_into_obstacles_are_refused(router, clien
     w = Watcher(client, router.keys)
     wait_for(lambda: w.latest(), what="truth")
     refused = {
-        "x = 1e200": dict(x=1e200, y=3.0),
+        "x = 1e12": dict(x=1e12, y=3.0),  # 1e200 cannot even be sent: the codec's bound
         "(-50, -50)": dict(x=-50.0, y=-50.0),
         "into the east wall": dict(x=8.0, y=3.0),
         "0.1 m from the east wall": dict(x=7.9, y=3.0),

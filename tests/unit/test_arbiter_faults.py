@@ -208,3 +208,20 @@ def test_require_flag_checks_names(capsys):
             cli(bad)
         assert exc.value.code == 2
     assert "--require" in capsys.readouterr().err
+
+
+def test_a_resolution_that_is_no_valid_command_stops_and_closes_the_tick():
+    """Desires are checked on arrival; should an absurd one get through anyway, the tick is
+    answered with a stop and closed, never left open to fail again on every message."""
+    a = Arbiter("r0", deadline=0.05)
+    a.on_sonar(1, 0.1, 0.0, epoch=E1)
+    d = desire("cruise", 1, prio=10, v=0.2)
+    d.vel.value = 1e12  # past the checks, as a bug might
+    a.on_desire("cruise", d, 0.001)
+    [v] = a.due(0.01, {"cruise"})
+    assert v.cmd.v == 0.0 and v.cmd.rot_vel == 0.0 and v.cmd.epoch == E1
+    assert a.due(1.0, {"cruise"}) == []  # closed
+    a.on_sonar(2, 0.2, 0.1, epoch=E1)
+    a.on_desire("cruise", desire("cruise", 2, prio=10, v=0.2), 0.1)
+    [v] = a.due(0.1, {"cruise"})
+    assert v.cmd.v == 0.2

@@ -178,3 +178,15 @@ def test_errors_about_outside_text_are_short():
     with pytest.raises(DecodeError) as info:
         decode(encode(m.Reply(ok=True)), m.SimControl)
     assert len(str(info.value)) < 300
+
+
+def test_absurd_but_finite_values_are_refused():
+    """A desire for 1e12 m/s would make an absurd command: it is refused where it arrives."""
+    for name, value in (("vel", 1e12), ("vel", 1e300), ("rot_vel", -50.0), ("max_vel", 6.0)):
+        with pytest.raises(DecodeError):
+            m.Desire("r0", "avoid", 3, 0.3, 70, "S", **{name: m.Channel(value)})
+    with pytest.raises(DecodeError):
+        m.Sonar("r0", 0, 0.0, [1e3], 1e3)
+    with pytest.raises(DecodeError):
+        m.Pose("r0", 1, 0.1, 1e16, 0.0, 0.0)
+    assert m.Desire("r0", "avoid", 3, 0.3, 70, "S", vel=m.Channel(0.75)).vel.value == 0.75
