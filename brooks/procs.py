@@ -16,9 +16,14 @@ from pathlib import Path
 
 
 def _die_with_parent() -> None:
-    """In the child: get SIGTERM when the parent dies, so a killed supervisor leaves no orphans."""
+    """In the child: get SIGKILL when the parent dies, so a killed supervisor leaves no orphans.
+
+    SIGKILL, not SIGTERM: a child whose supervisor (and embedded router) died must stop driving
+    at once, and a clean exit could wait on a session whose router is gone (seen once: a child
+    still alive 15 s after its supervisor's SIGKILL). Nothing a child holds needs a clean exit:
+    the map store is flushed per batch and liveliness tokens go with the socket."""
     try:
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
     except OSError:
         pass
 

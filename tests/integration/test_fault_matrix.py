@@ -356,7 +356,7 @@ def test_supervisor_sigstop_router_frozen_watchdog_stops_the_robot(stack):
 
 @pytest.mark.timeout(120)
 def test_supervisor_sigkill_takes_every_child_with_it(stack):
-    """SIGKILL of `brooks up`: every child gets SIGTERM from the kernel (PR_SET_PDEATHSIG) and
+    """SIGKILL of `brooks up`: every child gets SIGKILL from the kernel (PR_SET_PDEATHSIG) and
     exits; no orphan is left to drive (no process names the stack's namespace)."""
     s = stack
     healthy(s)

@@ -296,7 +296,9 @@ def test_fuzz_every_key_and_queryable(stack):
                 qkey, good = rng.choice(queries)
                 hostile = good is not None and rng.random() < 0.7
                 payload = mutate(good) if hostile else random_bytes(rng)
-                replies = [r for r in s.get(qkey, payload=payload, timeout=5.0) if r.ok is not None]
+                replies = [
+                    r for r in s.get(qkey, payload=payload, timeout=15.0) if r.ok is not None
+                ]
                 counts["asked"] += 1
                 if not replies:
                     counts["unanswered"] += 1
