@@ -1,7 +1,7 @@
 """Map store figures: file bytes per batch, append cost, and the reload at start (read plus
 ``Mapper.preload``, which rebuilds the lines) for 10,000 and 100,000 points.
 
-    .venv/bin/python -m services.mapper.store_bench
+    .venv/bin/python bench/bench_store.py
 
 The points lie on a 12 m square's walls with 1 cm noise, in batches of five (the default).
 """
