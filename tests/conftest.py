@@ -8,6 +8,9 @@
 from __future__ import annotations
 
 import os
+import signal
+import subprocess
+import sys
 import time
 import uuid
 from pathlib import Path
@@ -15,7 +18,7 @@ from pathlib import Path
 import pytest
 
 from brooks import bus
-from brooks.messages import Odom
+from brooks.messages import ArbiterStatus, Command, Odom, Truth
 from brooks.procs import Child, free_port
 
 CORPUS = Path(__file__).resolve().parents[2] / "shared" / "maps"
@@ -103,6 +106,66 @@ def pytest_runtest_makereport(item, call):
     outcome = yield
     rep = outcome.get_result()
     setattr(item, f"rep_{rep.when}", rep)
+
+
+class UpStack:
+    """`brooks up` as a real process (free port, private namespace, logs in ``tmp_path``), a
+    Zenoh session of the test's own on its router, and inboxes of r0's commands, arbiter status
+    and ground truth. ``viewer_port`` None: no dashboard."""
+
+    def __init__(self, tmp_path, *args: str, viewer_port: int | None = None):
+        self.port = free_port()
+        self.ns = f"t{uuid.uuid4().hex[:8]}"
+        self.log_path = tmp_path / "up.log"
+        self.log = open(self.log_path, "wb")
+        viewer = ["--no-viewer"] if viewer_port is None else ["--viewer-port", str(viewer_port)]
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "brooks", "up", "--port", str(self.port), "--namespace"]
+            + [self.ns, *viewer, "--log-dir", str(tmp_path / "logs"), *args],
+            stdout=self.log,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+        )
+        self.bus = bus.client_bus(self.port, self.ns)
+        self.keys = self.bus.keys
+        self.session = bus.open_session(self.bus)
+        self.cmds = bus.Inbox(Command)
+        self.status = bus.Inbox(ArbiterStatus)
+        self.truth = bus.Inbox(Truth)
+        self.subs = [
+            self.session.declare_subscriber(self.keys.cmd("r0"), self.cmds),
+            self.session.declare_subscriber(self.keys.arbiter_status("r0"), self.status),
+            self.session.declare_subscriber(self.keys.truth("r0"), self.truth),
+        ]
+
+    def ctl(self, *args: str, check: bool = True) -> subprocess.CompletedProcess:
+        """``brooks ARGS`` against this stack; with ``check`` it must exit 0."""
+        out = subprocess.run(
+            [sys.executable, "-m", "brooks", *args, *self.bus.to_args()],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+        if check:
+            assert out.returncode == 0, out.stderr + out.stdout
+        return out
+
+    def table(self) -> dict[str, list[str]]:
+        """``brooks ps`` as name -> the row's columns."""
+        rows = self.ctl("ps").stdout.strip().splitlines()[1:]
+        return {r.split()[0]: r.split() for r in rows}
+
+    def close(self):
+        for s in self.subs:
+            s.undeclare()
+        self.session.close()
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(30)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+        self.log.close()
 
 
 def wait_for(predicate, timeout: float = 20.0, interval: float = 0.02, what: str = "condition"):

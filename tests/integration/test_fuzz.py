@@ -14,16 +14,13 @@ from __future__ import annotations
 import math
 import os
 import random
-import subprocess
-import sys
 import time
 import urllib.request
-import uuid
 from dataclasses import replace
 
 import msgpack
 import pytest
-from conftest import wait_for
+from conftest import UpStack, wait_for
 
 from brooks import bus
 from brooks.codec import decode, encode, registered
@@ -150,42 +147,17 @@ def random_bytes(rng: random.Random) -> bytes:
     return os.urandom(rng.choice([0, 1, 7, 64, 300, 4000]))
 
 
-class Stack:
-    """`brooks up` in real time with the dashboard, as a real process on a free port."""
+class Stack(UpStack):
+    """`brooks up` in real time with the dashboard on a free port, avoid alone."""
 
     def __init__(self, tmp_path):
-        self.port, self.viewer_port = free_port(), free_port()
-        self.ns = f"f{uuid.uuid4().hex[:8]}"
-        self.log_path = tmp_path / "up.log"
-        self.log = open(self.log_path, "wb")
-        self.proc = subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "brooks",
-                "up",
-                "--port",
-                str(self.port),
-                "--namespace",
-                self.ns,
-                "--viewer-port",
-                str(self.viewer_port),
-                "--behaviours",
-                "avoid",
-                "--seed",
-                "1",
-                "--log-dir",
-                str(tmp_path / "logs"),
-            ],
-            stdout=self.log,
-            stderr=subprocess.STDOUT,
-            stdin=subprocess.DEVNULL,
+        self.viewer_port = free_port()
+        super().__init__(
+            tmp_path, "--behaviours", "avoid", "--seed", "1", viewer_port=self.viewer_port
         )
-        self.bus = bus.client_bus(self.port, self.ns)
-        self.keys = self.bus.keys
-        self.session = bus.open_session(self.bus)
 
-    def table(self) -> dict:
+    def rows(self) -> dict:
+        """The supervisor's table as name -> ServiceInfo ({} when it does not answer)."""
         replies = bus.request(
             self.session,
             self.keys.supervisor(),
@@ -194,16 +166,6 @@ class Stack:
             timeout=5,
         )
         return {s.name: s for s in replies[0].services} if replies else {}
-
-    def close(self) -> None:
-        self.session.close()
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(30)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-        self.log.close()
 
 
 @pytest.fixture
@@ -229,12 +191,12 @@ def test_fuzz_every_key_and_queryable(stack):
     keys, s = stack.keys, stack.session
     want = {"sim", "mapper", "avoid", "arbiter", "viewer"}
     wait_for(
-        lambda: (t := stack.table()) and want <= set(t) and all(r.pid for r in t.values()),
+        lambda: (t := stack.rows()) and want <= set(t) and all(r.pid for r in t.values()),
         90,
         what="the stack to run",
     )
     wait_for(lambda: newest(s, keys.arbiter_status("r0"), ArbiterStatus), 60, what="control")
-    before = stack.table()
+    before = stack.rows()
     pids = {name: row.pid for name, row in before.items()}
     rss_start = {name: rss_mb(pid) for name, pid in pids.items()}
     truth0 = newest(s, keys.truth("r0"), Truth)
@@ -353,7 +315,7 @@ def test_fuzz_every_key_and_queryable(stack):
 
     # nothing died or restarted; the robot did not move
     time.sleep(2.0)
-    after = stack.table()
+    after = stack.rows()
     assert {n: r.pid for n, r in after.items()} == pids, "a service died or was restarted"
     assert all(r.restarts == 0 and r.state == "running" for r in after.values()), after
     truth1 = newest(s, keys.truth("r0"), Truth)

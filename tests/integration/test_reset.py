@@ -12,42 +12,19 @@ from __future__ import annotations
 
 import os
 import signal
-import subprocess
-import sys
-import uuid
 
 import pytest
-from conftest import wait_for
+from conftest import UpStack, wait_for
 
 from brooks import bus
-from brooks.messages import ArbiterStatus, Command, Reply, SimControl, Truth
-from brooks.procs import free_port
+from brooks.messages import ArbiterStatus, Reply, SimControl
 
 
-class Stack:
+class Stack(UpStack):
+    """The lock-step stack, with its commands filed by run epoch."""
+
     def __init__(self, tmp_path):
-        self.port = free_port()
-        self.ns = f"t{uuid.uuid4().hex[:8]}"
-        self.log = open(tmp_path / "up.log", "wb")
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "brooks", "up", "--port", str(self.port)]
-            + ["--namespace", self.ns, "--no-viewer", "--mode", "lockstep", "--seed", "3"]
-            + ["--log-dir", str(tmp_path / "logs")],
-            stdout=self.log,
-            stderr=subprocess.STDOUT,
-            stdin=subprocess.DEVNULL,
-        )
-        self.bus = bus.client_bus(self.port, self.ns)
-        self.keys = self.bus.keys
-        self.session = bus.open_session(self.bus)
-        self.cmds = bus.Inbox(Command)
-        self.status = bus.Inbox(ArbiterStatus)
-        self.truth = bus.Inbox(Truth)
-        self.subs = [
-            self.session.declare_subscriber(self.keys.cmd("r0"), self.cmds),
-            self.session.declare_subscriber(self.keys.arbiter_status("r0"), self.status),
-            self.session.declare_subscriber(self.keys.truth("r0"), self.truth),
-        ]
+        super().__init__(tmp_path, "--mode", "lockstep", "--seed", "3")
         self.by_epoch: dict[int, set[int]] = {}
         self.last_status: ArbiterStatus | None = None
 
@@ -57,31 +34,8 @@ class Stack:
             self.by_epoch.setdefault(c.epoch, set()).add(c.tick)
         return self.by_epoch
 
-    def ctl(self, *args: str) -> str:
-        out = subprocess.run(
-            [sys.executable, "-m", "brooks", *args, *self.bus.to_args()],
-            capture_output=True,
-            text=True,
-            timeout=60,
-        )
-        assert out.returncode == 0, out.stderr + out.stdout
-        return out.stdout
-
     def sim_pid(self) -> int:
-        rows = [r.split() for r in self.ctl("ps").splitlines()[1:]]
-        return int(next(r[3] for r in rows if r[0] == "sim"))
-
-    def close(self):
-        for s in self.subs:
-            s.undeclare()
-        self.session.close()
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-            try:
-                self.proc.wait(30)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-        self.log.close()
+        return int(self.table()["sim"][3])
 
 
 @pytest.fixture

@@ -11,86 +11,19 @@ import signal
 import subprocess
 import sys
 import threading
-import uuid
 from pathlib import Path
 
 import msgpack
 import pytest
-from conftest import wait_for
+from conftest import UpStack, wait_for
 
 from brooks import bus
 from brooks.codec import decode, encode
-from brooks.messages import ArbiterStatus, Command, SupervisorReply, SupervisorRequest, Truth
-from brooks.procs import free_port
+from brooks.messages import SupervisorReply, SupervisorRequest, Truth
 from services.supervisor.supervisor import Supervisor
 from services.supervisor.table import ServiceSpec
 
-
-class Stack:
-    """A `brooks up` process plus a Zenoh session of the test's own on its router."""
-
-    def __init__(self, tmp_path, *args: str):
-        self.port = free_port()
-        self.ns = f"t{uuid.uuid4().hex[:8]}"
-        self.log = open(tmp_path / "up.log", "wb")
-        self.log_path = tmp_path / "up.log"
-        self.proc = subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "brooks",
-                "up",
-                "--port",
-                str(self.port),
-                "--namespace",
-                self.ns,
-                "--no-viewer",
-                "--log-dir",
-                str(tmp_path / "logs"),
-                *args,
-            ],
-            stdout=self.log,
-            stderr=subprocess.STDOUT,
-            stdin=subprocess.DEVNULL,
-        )
-        self.bus = bus.client_bus(self.port, self.ns)
-        self.keys = self.bus.keys
-        self.session = bus.open_session(self.bus)
-        self.cmds = bus.Inbox(Command)
-        self.status = bus.Inbox(ArbiterStatus)
-        self.truth = bus.Inbox(Truth)
-        self.subs = [
-            self.session.declare_subscriber(self.keys.cmd("r0"), self.cmds),
-            self.session.declare_subscriber(self.keys.arbiter_status("r0"), self.status),
-            self.session.declare_subscriber(self.keys.truth("r0"), self.truth),
-        ]
-
-    def ctl(self, *args: str, check: bool = True) -> subprocess.CompletedProcess:
-        out = subprocess.run(
-            [sys.executable, "-m", "brooks", *args, *self.bus.to_args()],
-            capture_output=True,
-            text=True,
-            timeout=60,
-        )
-        if check:
-            assert out.returncode == 0, out.stderr + out.stdout
-        return out
-
-    def table(self) -> dict[str, list[str]]:
-        rows = self.ctl("ps").stdout.strip().splitlines()[1:]
-        return {r.split()[0]: r.split() for r in rows}
-
-    def close(self):
-        for s in self.subs:
-            s.undeclare()
-        self.session.close()
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-            try:
-                self.proc.wait(30)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-        self.log.close()
+Stack = UpStack
 
 
 @pytest.fixture
