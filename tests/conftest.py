@@ -179,8 +179,8 @@ def wait_for(predicate, timeout: float = 20.0, interval: float = 0.02, what: str
     raise AssertionError(f"timed out after {timeout} s waiting for {what}")
 
 
-def odom_at(tick: int, robot: str = "r0") -> Odom:
-    """An Odom of a robot at rest at the origin, for ``tick`` (t = tick * 0.1 s)."""
+def odom_at(tick: int, robot: str = "r0", epoch: int = 0) -> Odom:
+    """An Odom of a robot at rest at the origin, for ``tick`` (t = tick * 0.1 s) of ``epoch``."""
     return Odom(
         robot=robot,
         tick=tick,
@@ -193,4 +193,5 @@ def odom_at(tick: int, robot: str = "r0") -> Odom:
         left_ticks=0,
         right_ticks=0,
         stall=False,
+        epoch=epoch,
     )

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from brooks.messages import Odom, Sonar
+from conftest import odom_at
+
+from brooks.messages import Sonar
 from brooks.robots import PEOPLEBOT
 from services.behaviours.cruise import Cruise
 from services.behaviours.runner import Pairer, Stepper
@@ -11,20 +13,7 @@ E1, E2 = 7, 8
 
 
 def odom(tick, epoch=E1, robot="r0"):
-    return Odom(
-        robot=robot,
-        tick=tick,
-        t=tick * 0.1,
-        x=0.0,
-        y=0.0,
-        theta=0.0,
-        v=0.0,
-        w=0.0,
-        left_ticks=0,
-        right_ticks=0,
-        stall=False,
-        epoch=epoch,
-    )
+    return odom_at(tick, robot, epoch)
 
 
 def sonar(tick, epoch=E1, robot="r0"):
