@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 from brooks import bus
-from brooks.messages import ArbiterStatus, Command, Odom, Truth
+from brooks.messages import ArbiterStatus, BehaviourStatus, Clock, Command, Odom, Truth
 from brooks.procs import Child, free_port
 
 CORPUS = Path(__file__).resolve().parents[2] / "shared" / "maps"
@@ -194,4 +194,43 @@ def odom_at(tick: int, robot: str = "r0", epoch: int = 0) -> Odom:
         right_ticks=0,
         stall=False,
         epoch=epoch,
+    )
+
+
+def truth_at(
+    tick: int, robot: str = "r0", epoch: int = 0, x: float = 0.0, clearance: float = 1.0
+) -> Truth:
+    """A Truth of a robot at rest at (x, 0), for ``tick`` (t = tick * 0.1 s) of ``epoch``."""
+    return Truth(
+        robot=robot,
+        tick=tick,
+        t=tick * 0.1,
+        x=x,
+        y=0.0,
+        theta=0.0,
+        v=0.0,
+        w=0.0,
+        clearance=clearance,
+        collided=False,
+        epoch=epoch,
+    )
+
+
+def clock_at(tick: int, epoch: int = 0) -> Clock:
+    """A real-time, running Clock for ``tick`` of ``epoch``."""
+    return Clock(tick=tick, t=tick * 0.1, mode="realtime", speed=1.0, paused=False, epoch=epoch)
+
+
+def status_at(tick: int, names, epoch: int = 0, winner: str = "", v: float = 0.2) -> ArbiterStatus:
+    """r0's ArbiterStatus for ``tick``: a live, answering, active row per ``(name, priority)``
+    in ``names``, and a command of ``v`` m/s."""
+    rows = [
+        BehaviourStatus(
+            name=n, priority=p, state="S", alive=True, answered=True, active=True, suppressed=False
+        )
+        for n, p in names
+    ]
+    cmd = Command(robot="r0", tick=tick, t=tick * 0.1, v=v, epoch=epoch)
+    return ArbiterStatus(
+        robot="r0", tick=tick, t=tick * 0.1, winner=winner, behaviours=rows, cmd=cmd, epoch=epoch
     )

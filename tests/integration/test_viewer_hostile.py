@@ -13,16 +13,14 @@ from brooks import bus
 from brooks.codec import encode
 from brooks.messages import (
     ArbiterStatus,
-    BehaviourStatus,
     Clock,
-    Command,
     Reply,
     ServiceInfo,
     SupervisorReply,
     Truth,
     WorldInfo,
 )
-from tests.conftest import wait_for
+from tests.conftest import clock_at, status_at, truth_at, wait_for
 from viewer import text
 from viewer.actions import Actions
 from viewer.feed import Feed
@@ -32,42 +30,15 @@ E1, E2 = 1234, 5678
 
 
 def truth(tick: int, epoch: int, robot: str = "r0", x: float = 0.0) -> Truth:
-    return Truth(
-        robot=robot,
-        tick=tick,
-        t=tick * 0.1,
-        x=x,
-        y=0.0,
-        theta=0.0,
-        v=0.0,
-        w=0.0,
-        clearance=1.0,
-        collided=False,
-        epoch=epoch,
-    )
+    return truth_at(tick, robot, epoch, x)
 
 
 def clock(tick: int, epoch: int) -> Clock:
-    return Clock(tick=tick, t=tick * 0.1, mode="realtime", speed=1.0, paused=False, epoch=epoch)
+    return clock_at(tick, epoch)
 
 
 def status(tick: int, epoch: int, names, winner: str = "avoid") -> ArbiterStatus:
-    rows = [
-        BehaviourStatus(
-            name=n,
-            priority=p,
-            state="S",
-            alive=True,
-            answered=True,
-            active=True,
-            suppressed=False,
-        )
-        for n, p in names
-    ]
-    cmd = Command(robot="r0", tick=tick, t=tick * 0.1, v=0.2, epoch=epoch)
-    return ArbiterStatus(
-        robot="r0", tick=tick, t=tick * 0.1, winner=winner, behaviours=rows, cmd=cmd, epoch=epoch
-    )
+    return status_at(tick, names, epoch, winner)
 
 
 @pytest.mark.timeout(120)

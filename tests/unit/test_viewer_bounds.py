@@ -4,6 +4,8 @@ wire is clipped and escaped before it reaches the page."""
 
 from __future__ import annotations
 
+from conftest import truth_at
+
 from brooks.messages import (
     ArbiterStatus,
     BehaviourStatus,
@@ -39,18 +41,7 @@ def status(rows, tick: int = 1, winner: str = "", missing=()) -> ArbiterStatus:
 
 
 def truth(robot: str, tick: int = 1) -> Truth:
-    return Truth(
-        robot=robot,
-        tick=tick,
-        t=tick * 0.1,
-        x=0,
-        y=0,
-        theta=0,
-        v=0,
-        w=0,
-        clearance=1.0,
-        collided=False,
-    )
+    return truth_at(tick, robot)
 
 
 def world(robots) -> WorldInfo:

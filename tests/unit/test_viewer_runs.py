@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import time
 
+from conftest import clock_at, truth_at
+
 from brooks.messages import (
     ArbiterStatus,
     BehaviourStatus,
@@ -26,23 +28,11 @@ WALL = 1_765_000_000.0  # s since 1970: when the dashboard saw the reset
 
 
 def clock(tick: int, epoch: int) -> Clock:
-    return Clock(tick=tick, t=tick * 0.1, mode="realtime", speed=1.0, paused=False, epoch=epoch)
+    return clock_at(tick, epoch)
 
 
 def truth(tick: int, epoch: int, x: float = 0.0) -> Truth:
-    return Truth(
-        robot="r0",
-        tick=tick,
-        t=tick * 0.1,
-        x=x,
-        y=0.0,
-        theta=0.0,
-        v=0.0,
-        w=0.0,
-        clearance=1.0,
-        collided=False,
-        epoch=epoch,
-    )
+    return truth_at(tick, "r0", epoch, x)
 
 
 def sonar(tick: int, epoch: int) -> Sonar:

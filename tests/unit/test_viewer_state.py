@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import math
 
+from conftest import status_at, truth_at
+
 from brooks.messages import (
-    ArbiterStatus,
-    BehaviourStatus,
-    Command,
     MapPoints,
     MapSnapshot,
     RobotInfo,
@@ -19,18 +18,7 @@ from viewer import state as st
 
 
 def truth(tick: int, x: float = 0.0, clearance: float = 1.0) -> Truth:
-    return Truth(
-        robot="r0",
-        tick=tick,
-        t=tick * 0.1,
-        x=x,
-        y=0.0,
-        theta=0.0,
-        v=0.0,
-        w=0.0,
-        clearance=clearance,
-        collided=False,
-    )
+    return truth_at(tick, "r0", 0, x, clearance)
 
 
 def points(seq: int, n: int = 2) -> MapPoints:
@@ -107,22 +95,7 @@ def test_behaviour_missing_from_status_is_marked_dead():
     s = st.StackState()
 
     def status(names):
-        rows = [
-            BehaviourStatus(
-                name=n,
-                priority=p,
-                state="S",
-                alive=True,
-                answered=True,
-                active=True,
-                suppressed=False,
-            )
-            for n, p in names
-        ]
-        cmd = Command(robot="r0", tick=1, t=0.1, v=0.1)
-        return ArbiterStatus(
-            robot="r0", tick=1, t=0.1, winner=names[0][0], behaviours=rows, cmd=cmd
-        )
+        return status_at(1, names, winner=names[0][0], v=0.1)
 
     s.apply("k", truth(1))  # the run the statuses belong to
     s.apply("k", status([("avoid", 70), ("wander", 50)]))
