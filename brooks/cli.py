@@ -10,23 +10,23 @@ import importlib
 import sys
 
 COMMANDS = {
-    "up": ("services.supervisor.up:cli", "run the whole stack with the dashboard"),
+    "up": ("brooks.launch.up:cli", "run the whole stack with the dashboard"),
     "run": (
-        "services.supervisor.headless:cli",
+        "brooks.launch.run:cli",
         "run the stack headless for N ticks, write metrics",
     ),
-    "sim": ("services.sim.service:cli", "the simulator service"),
-    "behaviour": ("services.behaviours.runner:cli", "run one behaviour as a service"),
-    "arbiter": ("services.arbiter.service:cli", "the arbiter service"),
-    "mapper": ("services.mapper.service:cli", "the mapper service"),
-    "viewer": ("viewer.app:cli", "the web dashboard"),
-    "map": ("services.mapper.mapcli:cli", "inspect, convert and render .map files"),
-    "ps": ("services.supervisor.ctl:cli_ps", "list the supervisor's services"),
-    "kill": ("services.supervisor.ctl:cli_kill", "stop a service"),
-    "start": ("services.supervisor.ctl:cli_start", "start a service"),
-    "restart": ("services.supervisor.ctl:cli_restart", "restart a service"),
-    "swap": ("services.supervisor.ctl:cli_swap", "replace a running behaviour by another"),
-    "down": ("services.supervisor.ctl:cli_down", "stop the whole stack"),
+    "sim": ("brooks.services.sim.service:cli", "the simulator service"),
+    "behaviour": ("brooks.services.behaviours.runner:cli", "run one behaviour as a service"),
+    "arbiter": ("brooks.services.arbiter.service:cli", "the arbiter service"),
+    "mapper": ("brooks.services.mapper.service:cli", "the mapper service"),
+    "viewer": ("brooks.viewer.app:cli", "the web dashboard"),
+    "map": ("brooks.services.mapper.mapcli:cli", "inspect, convert and render .map files"),
+    "ps": ("brooks.launch.ctl:cli_ps", "list the supervisor's services"),
+    "kill": ("brooks.launch.ctl:cli_kill", "stop a service"),
+    "start": ("brooks.launch.ctl:cli_start", "start a service"),
+    "restart": ("brooks.launch.ctl:cli_restart", "restart a service"),
+    "swap": ("brooks.launch.ctl:cli_swap", "replace a running behaviour by another"),
+    "down": ("brooks.launch.ctl:cli_down", "stop the whole stack"),
 }
 
 

@@ -12,13 +12,13 @@ import io
 import logging
 
 import zenoh
+from brooks.viewer.text import cell
 from PIL import Image, ImageDraw
 
 from brooks import bus
 from brooks.keys import Keys
 from brooks.mapfile import MapData, format_map
 from brooks.messages import Reply, SimControl, SupervisorReply, SupervisorRequest
-from viewer.text import cell
 
 log = logging.getLogger("brooks.viewer")
 
@@ -32,13 +32,13 @@ def registered_behaviours() -> list[str]:
     """Names of the behaviours one can swap in: the behaviours package's registry if it has one,
     else the ``brooks.behaviours`` entry points."""
     try:
-        base = importlib.import_module("services.behaviours.base")
+        base = importlib.import_module("brooks.behaviour")
         names = base.registered()
         return sorted(names)
     except (ImportError, AttributeError):
         pass
     except Exception:  # a broken behaviours package must not break the dashboard
-        log.exception("services.behaviours.base.registered() failed")
+        log.exception("brooks.behaviour.registered() failed")
     eps = importlib.metadata.entry_points(group="brooks.behaviours")
     return sorted({ep.name for ep in eps})
 

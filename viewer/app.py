@@ -15,14 +15,14 @@ import time
 from dataclasses import dataclass
 
 import viser
+from brooks.viewer.actions import Actions
+from brooks.viewer.feed import Feed
+from brooks.viewer.panel import Panel
+from brooks.viewer.scene import FOLLOW_HEIGHT, FOV, Scene
+from brooks.viewer.state import StackState
 
 from brooks import bus
 from brooks.logs import setup_logging
-from viewer.actions import Actions
-from viewer.feed import Feed
-from viewer.panel import Panel
-from viewer.scene import FOLLOW_HEIGHT, FOV, Scene
-from viewer.state import StackState
 
 log = logging.getLogger("brooks.viewer")
 

@@ -15,6 +15,7 @@ import queue
 import threading
 
 import zenoh
+from brooks.viewer.state import StackState
 
 from brooks import bus
 from brooks.codec import max_bytes
@@ -34,7 +35,6 @@ from brooks.messages import (
     Truth,
     WorldInfo,
 )
-from viewer.state import StackState
 
 log = logging.getLogger("brooks.viewer")
 

@@ -1,8 +1,9 @@
 """The side panel: clock, health, behaviours and their buttons, live plots, layers, map saving.
 
 ``Panel.update(snap)`` runs on the render loop and writes a GUI value only when its text
-changed (the text itself comes from ``viewer.text``); the plots are re-sent at most
-``PLOT_PERIOD`` s apart. Button callbacks run on viser's thread pool and call ``viewer.actions``.
+changed (the text itself comes from ``brooks.viewer.text``); the plots are re-sent at most
+``PLOT_PERIOD`` s apart. Button callbacks run on viser's thread pool and call
+``brooks.viewer.actions``.
 The behaviour controls follow the chosen robot's behaviours (the arbiter's rows and the
 supervisor's behaviour services), at most ``MAX_BEHAVIOURS`` of them, so a flood of names
 cannot grow the page.
@@ -16,12 +17,12 @@ import time
 
 import numpy as np
 import viser
+from brooks.viewer.actions import Actions, map_file, registered_behaviours, render_png
+from brooks.viewer.scene import LAYERS, Scene
+from brooks.viewer.state import MAX_BEHAVIOURS, Snapshot
+from brooks.viewer.text import behaviour_text, clock_text, health_text
 
 from brooks.logs import clip
-from viewer.actions import Actions, map_file, registered_behaviours, render_png
-from viewer.scene import LAYERS, Scene
-from viewer.state import MAX_BEHAVIOURS, Snapshot
-from viewer.text import behaviour_text, clock_text, health_text
 
 LABEL = 40
 """Characters of a behaviour name in a folder or button label."""

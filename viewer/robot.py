@@ -1,7 +1,7 @@
 """One robot as the dashboard knows it: latest pose, sonar and status, sampled trail and plots,
 the behaviour rows and the map, all bounded.
 
-``RobotState`` is owned by ``viewer.state.StackState`` and changed only under its lock; the
+``RobotState`` is owned by ``brooks.viewer.state.StackState`` and changed only under its lock; the
 methods here fold one message each and count what they refuse in the ``counts`` they are given.
 Fast lock-step runs are sampled, not replayed: the trail and the plots take a sample at most
 every ``SAMPLE_DT`` s of sim time.

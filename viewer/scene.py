@@ -13,8 +13,7 @@ import time
 
 import numpy as np
 import viser
-
-from viewer.state import Snapshot
+from brooks.viewer.state import Snapshot
 
 WALL = (0, 90, 255)
 ROBOT = (255, 120, 0)

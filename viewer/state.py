@@ -29,6 +29,18 @@ import threading
 import time
 from dataclasses import dataclass, field
 
+from brooks.viewer.robot import (  # noqa: F401 (the names the dashboard's users import from here)
+    FOLLOW_RANGE,
+    FOLLOW_SETPOINT,
+    MAX_BEHAVIOURS,
+    MAX_PENDING,
+    PLOT_WINDOW,
+    SAMPLE_DT,
+    TRAIL_LEN,
+    RobotState,
+    follow_error,
+)
+
 from brooks.keys import check_chunk
 from brooks.logs import clip
 from brooks.messages import (
@@ -46,17 +58,6 @@ from brooks.messages import (
     WorldInfo,
 )
 from brooks.ticks import AHEAD_, NEW, OK, OLD, TickGate
-from viewer.robot import (  # noqa: F401 (the names the dashboard's users import from here)
-    FOLLOW_RANGE,
-    FOLLOW_SETPOINT,
-    MAX_BEHAVIOURS,
-    MAX_PENDING,
-    PLOT_WINDOW,
-    SAMPLE_DT,
-    TRAIL_LEN,
-    RobotState,
-    follow_error,
-)
 
 MAX_ROBOTS = 256
 """Robots taken from a WorldInfo (the simulator is measured up to 100)."""

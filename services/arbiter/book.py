@@ -33,12 +33,13 @@ import logging
 import time
 from dataclasses import dataclass, field
 
+from brooks.services.arbiter.resolver import Resolution, resolve
+
 from brooks.codec import DecodeError
 from brooks.keys import is_chunk
 from brooks.logs import clip
 from brooks.messages import ArbiterStatus, BehaviourStatus, Command, Desire
 from brooks.ticks import AHEAD, FRESH, NEW, OK, TickGate
-from services.arbiter.resolver import Resolution, resolve
 
 log = logging.getLogger("brooks.arbiter")
 

@@ -10,7 +10,7 @@ repeated; so does a required behaviour (``--require``) that is not live or has n
 It publishes ``<ns>/<robot>/cmd`` (source "arbiter") and ``<ns>/<robot>/arbiter/status``, both
 with the run's epoch, and holds ``<ns>/alive/arbiter.<robot>`` and
 ``<ns>/<robot>/alive/controller/arbiter`` (declared once it is ready to answer). The rules are
-``services.arbiter.book``'s; this module is the Zenoh side. Refused messages (a bad or extra
+``brooks.services.arbiter.book``'s; this module is the Zenoh side. Refused messages (a bad or extra
 behaviour name, another robot, an old epoch, an implausible tick) are counted by the Inbox.
 """
 
@@ -24,12 +24,13 @@ import threading
 import time
 from dataclasses import dataclass
 
+from brooks.services.arbiter.book import MAX_BEHAVIOURS, Arbiter, Verdict
+
 from brooks import bus as zbus
 from brooks.keys import check_chunk, last_chunk
 from brooks.logs import clip, setup_logging
 from brooks.messages import Desire, Sonar, WorldInfo
 from brooks.ticks import NEW, OK
-from services.arbiter.book import MAX_BEHAVIOURS, Arbiter, Verdict
 
 __all__ = ["Arbiter", "ArbiterOptions", "Desk", "Verdict", "cli", "default_deadline", "main"]
 

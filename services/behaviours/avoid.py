@@ -11,7 +11,7 @@ While something is ahead the behaviour asks for a heading change of +-135 deg at
 when head-on (both sides within ``head_on_tolerance``). Once turning it keeps its direction
 until the way ahead is clear, so it does not dither in corners (seed Fig. 12c).
 
-Two additions to the seed, found by tuning in ``services.arbiter.inprocess``: the +-90 deg side
+Two additions to the seed, found by tuning in ``brooks.launch.inprocess``: the +-90 deg side
 transducers also trigger, at ``side_proximity`` (0.12 m), since a convex corner can slip between
 the front rays; and closer than ``stop_distance`` (0.18 m) the turn is made on the spot, since
 the robot's rotation cannot reverse at once and 0.025 m/s forward pushed it into corners.
@@ -23,7 +23,7 @@ import math
 
 import numpy as np
 
-from services.behaviours.base import Behaviour, Observation, Wish
+from brooks.behaviour import Behaviour, Observation, Wish
 
 
 class Avoid(Behaviour):

@@ -7,7 +7,7 @@ Lowest priority (10), so every other behaviour subsumes it.
 
 from __future__ import annotations
 
-from services.behaviours.base import Behaviour, Observation, Wish
+from brooks.behaviour import Behaviour, Observation, Wish
 
 
 class Cruise(Behaviour):

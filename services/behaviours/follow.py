@@ -27,7 +27,7 @@ from collections import deque
 
 import numpy as np
 
-from services.behaviours.base import Behaviour, Observation, Wish
+from brooks.behaviour import Behaviour, Observation, Wish
 
 
 class Follow(Behaviour):

@@ -23,7 +23,7 @@ import math
 
 import numpy as np
 
-from services.behaviours.base import Behaviour, Observation, Wish
+from brooks.behaviour import Behaviour, Observation, Wish
 
 
 class Limiter(Behaviour):

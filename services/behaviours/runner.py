@@ -28,11 +28,11 @@ import threading
 from dataclasses import dataclass, field
 
 from brooks import bus as zbus
+from brooks.behaviour import Behaviour, Observation, load_behaviour, no_opinion, registered
 from brooks.keys import check_chunk
 from brooks.logs import setup_logging
 from brooks.messages import Odom, RobotInfo, Sonar
 from brooks.ticks import NEW, OK, TickGate
-from services.behaviours.base import Behaviour, Observation, load_behaviour, no_opinion, registered
 
 log = logging.getLogger("brooks.behaviour")
 

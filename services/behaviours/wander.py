@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 import random
 
-from services.behaviours.base import Behaviour, Observation, Wish
+from brooks.behaviour import Behaviour, Observation, Wish
 
 
 def wrap(a: float) -> float:

@@ -27,14 +27,14 @@ from collections import Counter
 from dataclasses import dataclass
 
 import numpy as np
+from brooks.services.mapper.grid import GridPoints, OccupancyGrid
+from brooks.services.mapper.guard import Extent, WheelLimit
+from brooks.services.mapper.odometry import RunReckoner, warn
+from brooks.services.mapper.points import PointBatcher, echo_points
+from brooks.services.mapper.ransac import LineMap
 
 from brooks.messages import MapLines, MapPoints, MapSnapshot, Odom, Pose, RobotInfo, Sonar
 from brooks.ticks import AHEAD_, FRESH, NEW, OK, OLD, TickGate
-from services.mapper.grid import GridPoints, OccupancyGrid
-from services.mapper.guard import Extent, WheelLimit
-from services.mapper.odometry import RunReckoner, warn
-from services.mapper.points import PointBatcher, echo_points
-from services.mapper.ransac import LineMap
 
 log = logging.getLogger("brooks.mapper")
 

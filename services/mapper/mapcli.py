@@ -14,10 +14,11 @@ import argparse
 import math
 import sys
 
+from brooks.services.mapper.export import render_png, save_map, to_mapdata
+
 from brooks import bus as zbus
 from brooks.mapfile import MapError, load_map
 from brooks.messages import MapSnapshot, RobotInfo
-from services.mapper.export import render_png, save_map, to_mapdata
 
 
 def _load(path: str):

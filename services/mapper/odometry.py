@@ -25,9 +25,10 @@ import logging
 import math
 from collections import OrderedDict
 
+from brooks.services.mapper.deadreckon import DeadReckoner
+
 from brooks.messages import Odom
 from brooks.ticks import AHEAD, FRESH
-from services.mapper.deadreckon import DeadReckoner
 
 log = logging.getLogger("brooks.mapper")
 

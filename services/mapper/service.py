@@ -17,12 +17,13 @@ import math
 import signal
 import threading
 
+from brooks.services.mapper.core import Mapper, MapperOptions
+from brooks.services.mapper.store import MapStore
+
 from brooks import bus as zbus
 from brooks.keys import check_chunk
 from brooks.logs import setup_logging
 from brooks.messages import MapLines, MapPoints, Odom, Pose, Sonar, WorldInfo
-from services.mapper.core import Mapper, MapperOptions
-from services.mapper.store import MapStore
 
 log = logging.getLogger("brooks.mapper")
 

@@ -6,10 +6,11 @@ import argparse
 import math
 from dataclasses import dataclass
 
+from brooks.services.sim.simulator import SimConfig
+from brooks.services.sim.sonar import SonarParams
+
 from brooks import bus as busmod
 from brooks.robots import MODELS
-from services.sim.simulator import SimConfig
-from services.sim.sonar import SonarParams
 
 SIM_MODES = ("realtime", "lockstep")
 

@@ -12,8 +12,7 @@ from __future__ import annotations
 from collections import deque
 
 import numpy as np
-
-from services.sim.world import World, segments_cross
+from brooks.services.sim.world import World, segments_cross
 
 GAP = 0.2
 """m: free space kept between a placed body and walls or other bodies."""

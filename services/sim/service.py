@@ -20,13 +20,14 @@ import signal
 import threading
 import time
 
+from brooks.services.sim.options import SimOptions, parser
+from brooks.services.sim.simulator import Simulator, TeleportError
+
 from brooks import bus as busmod
 from brooks.codec import DecodeError
 from brooks.logs import clip, setup_logging
 from brooks.mapfile import MapError, load_map
 from brooks.messages import Clock, Command, Reply, SimControl
-from services.sim.options import SimOptions, parser
-from services.sim.simulator import Simulator, TeleportError
 
 log = logging.getLogger("brooks.sim")
 

@@ -19,14 +19,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pymunk
+from brooks.services.sim.placement import place_robots
+from brooks.services.sim.robot import ROBOT, Robot, wrap
+from brooks.services.sim.sonar import SonarModel, SonarParams
+from brooks.services.sim.world import WALL, World
 
 from brooks.mapfile import MapData
 from brooks.messages import Command, Odom, RobotInfo, Sonar, Truth, WorldInfo
 from brooks.robots import get_model
-from services.sim.placement import place_robots
-from services.sim.robot import ROBOT, Robot, wrap
-from services.sim.sonar import SonarModel, SonarParams
-from services.sim.world import WALL, World
 
 COLLISION_SLOP = 0.001
 """m: overlap pymunk tolerates; a resting contact keeps reporting, so the stall flag holds."""

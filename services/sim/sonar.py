@@ -15,8 +15,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-
-from services.sim.world import Segments
+from brooks.services.sim.world import Segments
 
 CHUNK = 400_000
 """Largest rays x obstacles block evaluated at once (bounds memory to tens of MB)."""

@@ -50,7 +50,7 @@ def installed():
 @pytest.mark.timeout(150)
 def test_spiral_is_found_by_entry_point(installed):
     code = (
-        "from services.behaviours.base import load_behaviour, registered;"
+        "from brooks.behaviour import load_behaviour, registered;"
         "c = load_behaviour('spiral'); print(c.__module__, c.priority, 'spiral' in registered())"
     )
     out = subprocess.run(

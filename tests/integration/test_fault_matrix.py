@@ -366,7 +366,12 @@ def test_supervisor_sigkill_takes_every_child_with_it(stack):
     try:
         assert s.proc.wait(10) == -signal.SIGKILL
         wait_for(lambda: not process_of(s.ns), 15, what=f"no process left naming {s.ns}")
-        assert not [p for p in pids if proc_state(p) not in ("", "Z")]
+        # a dying process empties its cmdline before it is a zombie: wait for the state too
+        wait_for(
+            lambda: not [p for p in pids if proc_state(p) not in ("", "Z")],
+            5,
+            what="every child exited",
+        )
     finally:  # orphans (the failure) must not outlive the test
         for pid in process_of(s.ns):
             os.kill(pid, signal.SIGKILL)

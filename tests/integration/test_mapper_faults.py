@@ -19,10 +19,10 @@ import re
 import time
 
 import pytest
+from brooks.services.mapper.store import MapStore
 
 from brooks import bus
 from brooks.messages import Odom, Reply, SimControl, Sonar
-from services.mapper.store import MapStore
 from tests.conftest import wait_for
 from tests.integration.test_mapper_octagon import Driver, snapshot
 

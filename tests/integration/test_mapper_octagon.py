@@ -12,6 +12,8 @@ import math
 import threading
 
 import pytest
+from brooks.services.mapper.export import save_snapshot
+from brooks.services.mapper.metrics import map_metrics
 
 from brooks import bus
 from brooks.mapfile import load_map
@@ -28,8 +30,6 @@ from brooks.messages import (
     Truth,
     WorldInfo,
 )
-from services.mapper.export import save_snapshot
-from services.mapper.metrics import map_metrics
 from tests.conftest import wait_for
 
 CENTRE, RADIUS, SPEED = (6.0, 6.0), 2.65, 0.4  # m, m, m/s: a lap round the octagon

@@ -19,9 +19,9 @@ import pytest
 import zenoh
 
 from brooks import bus
+from brooks.launch.ready import sim_control
 from brooks.messages import ArbiterStatus, Command, MapSnapshot
 from brooks.procs import Child, free_port
-from services.supervisor.ready import sim_control
 from tests.conftest import wait_for
 
 ZENOHD_CONFIG = Path(__file__).resolve().parents[2] / "docker" / "zenohd.json5"

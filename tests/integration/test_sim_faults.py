@@ -14,15 +14,15 @@ import time
 
 import msgpack
 import pytest
+from brooks.services.sim.options import SimOptions
+from brooks.services.sim.service import SimService
+from brooks.services.sim.simulator import Simulator
 
 from brooks import bus
 from brooks.codec import DecodeError, decode, encode
 from brooks.mapfile import load_map
 from brooks.messages import Clock, Command, Reply, Truth
 from brooks.ticks import AHEAD
-from services.sim.options import SimOptions
-from services.sim.service import SimService
-from services.sim.simulator import Simulator
 from tests.conftest import wait_for
 from tests.integration.test_sim import Watcher, control, start_sim
 

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import pytest
 
-from services.supervisor.events import SETTLE_TICKS
+from brooks.launch.events import SETTLE_TICKS
 from tests.conftest import corpus_map
 
 ROOT = Path(__file__).resolve().parents[2]

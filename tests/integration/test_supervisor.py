@@ -19,9 +19,9 @@ from conftest import UpStack, wait_for
 
 from brooks import bus
 from brooks.codec import decode, encode
+from brooks.launch.supervisor import Supervisor
+from brooks.launch.table import ServiceSpec
 from brooks.messages import SupervisorReply, SupervisorRequest, Truth
-from services.supervisor.supervisor import Supervisor
-from services.supervisor.table import ServiceSpec
 
 Stack = UpStack
 

@@ -18,13 +18,13 @@ from pathlib import Path
 
 import playwright.sync_api as playwright_api  # a dev dependency: never skipped
 import pytest
+from brooks.viewer import scene
+from brooks.viewer.browser import HIDE_NOTICES, count_colour, launch
 from PIL import Image
 
 from brooks.mapfile import parse_map
 from brooks.procs import Child, free_port
 from tests.conftest import wait_for
-from viewer import scene
-from viewer.headless import HIDE_NOTICES, count_colour, launch
 
 URL = re.compile(r"brooks viewer: (http://\S+)")
 

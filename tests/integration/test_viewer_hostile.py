@@ -8,6 +8,10 @@ from __future__ import annotations
 import threading
 
 import pytest
+from brooks.viewer import text
+from brooks.viewer.actions import Actions
+from brooks.viewer.feed import Feed
+from brooks.viewer.state import MAX_SERVICES, StackState
 
 from brooks import bus
 from brooks.codec import encode
@@ -21,10 +25,6 @@ from brooks.messages import (
     WorldInfo,
 )
 from tests.conftest import clock_at, status_at, truth_at, wait_for
-from viewer import text
-from viewer.actions import Actions
-from viewer.feed import Feed
-from viewer.state import MAX_SERVICES, StackState
 
 E1, E2 = 1234, 5678
 

@@ -9,12 +9,12 @@ import time
 import urllib.request
 
 import pytest
+from brooks.viewer.feed import Feed
+from brooks.viewer.state import StackState
 
 from brooks import bus
 from brooks.messages import MapSnapshot
 from tests.conftest import wait_for
-from viewer.feed import Feed
-from viewer.state import StackState
 
 URL = re.compile(r"brooks viewer: (http://\S+)")
 
@@ -97,7 +97,7 @@ def test_feed_joining_late_gets_world_info_and_the_whole_map(router, services, c
 
 @pytest.mark.timeout(60)
 def test_a_render_that_fails_every_frame_is_logged_a_few_times_and_survived(router, caplog):
-    from viewer.app import Viewer, ViewerOptions
+    from brooks.viewer.app import Viewer, ViewerOptions
 
     with bus.open_session(router.bus) as session:
         viewer = Viewer(session, router.bus, ViewerOptions(port=0, rate=50.0))

@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+from brooks.services.arbiter.service import Arbiter, default_deadline
+
 from brooks.messages import Channel, Desire, WorldInfo
-from services.arbiter.service import Arbiter, default_deadline
 
 
 def desire(name, tick, prio, v=None, state="S"):

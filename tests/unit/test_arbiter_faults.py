@@ -4,11 +4,11 @@ required behaviours, stalls."""
 from __future__ import annotations
 
 import pytest
+from brooks.services.arbiter.book import FORGET_S, MAX_BEHAVIOURS, Arbiter
+from brooks.services.arbiter.service import cli
 
 from brooks.codec import encode
 from brooks.messages import Channel, Desire
-from services.arbiter.book import FORGET_S, MAX_BEHAVIOURS, Arbiter
-from services.arbiter.service import cli
 
 E1, E2 = 111, 222  # two run epochs
 

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 from conftest import corpus_map
 
-from services.arbiter.inprocess import run
+from brooks.launch.inprocess import run
 
 WORLDS = ["arena", "triangle.map", "ActivMediaLab.map", "office.map"]  # built-in, then corpus
 

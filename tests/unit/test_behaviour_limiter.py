@@ -6,14 +6,14 @@ import math
 
 import numpy as np
 import pytest
+from brooks.services.arbiter.resolver import resolve
+from brooks.services.behaviours.cruise import Cruise
+from brooks.services.behaviours.limiter import Limiter
+from brooks.services.sim.simulator import SimConfig, Simulator
 
+from brooks.behaviour import Observation, load_behaviour, registered
 from brooks.mapfile import load_map
 from brooks.robots import PEOPLEBOT
-from services.arbiter.resolver import resolve
-from services.behaviours.base import Observation, load_behaviour, registered
-from services.behaviours.cruise import Cruise
-from services.behaviours.limiter import Limiter
-from services.sim.simulator import SimConfig, Simulator
 
 INFO = PEOPLEBOT.info("r0")
 

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import pytest
+from brooks.services.behaviours.runner import Pairer, RunnerOptions, build, parse_value
 
 from brooks.messages import Sonar
-from services.behaviours.runner import Pairer, RunnerOptions, build, parse_value
 from tests.conftest import odom_at as odom
 
 

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
+from brooks.services.behaviours.cruise import Cruise
+from brooks.services.behaviours.runner import Pairer, Stepper
 from conftest import odom_at
 
 from brooks.messages import Sonar
 from brooks.robots import PEOPLEBOT
-from services.behaviours.cruise import Cruise
-from services.behaviours.runner import Pairer, Stepper
 
 E1, E2 = 7, 8
 

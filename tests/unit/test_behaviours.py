@@ -6,13 +6,13 @@ import math
 
 import numpy as np
 import pytest
+from brooks.services.behaviours.avoid import Avoid
+from brooks.services.behaviours.follow import Follow
+from brooks.services.behaviours.wander import Wander
 
+from brooks.behaviour import Observation, Wish, load_behaviour, registered
 from brooks.messages import RobotInfo
 from brooks.robots import PEOPLEBOT
-from services.behaviours.avoid import Avoid
-from services.behaviours.base import Observation, Wish, load_behaviour, registered
-from services.behaviours.follow import Follow
-from services.behaviours.wander import Wander
 
 RING = np.array(PEOPLEBOT.sonar)
 FAR = 5.0

@@ -3,10 +3,10 @@
 import math
 
 import pytest
+from brooks.services.mapper.core import PAIR_WINDOW, Mapper, MapperOptions
 
 from brooks.messages import MapLines, MapPoints, Odom, Pose, RobotInfo, Sonar
 from brooks.robots import PEOPLEBOT as M
-from services.mapper.core import PAIR_WINDOW, Mapper, MapperOptions
 
 PER_M = M.ticks_per_rev / (2 * math.pi * M.wheel_radius)
 
@@ -104,7 +104,7 @@ def test_grid_points_wait_lie_on_the_wall_and_are_what_is_published():
 
 
 def test_cli_rejects_bad_grid_flags():
-    from services.mapper.service import cli
+    from brooks.services.mapper.service import cli
 
     for argv in (["--grid-res", "0"], ["--grid-cone", "180"], ["--grid-cone", "-5"]):
         with pytest.raises(SystemExit) as exc:

@@ -3,8 +3,7 @@
 import math
 
 import pytest
-
-from services.mapper.deadreckon import DeadReckoner
+from brooks.services.mapper.deadreckon import DeadReckoner
 
 R, L, TR = 0.0975, 1.0 / 3.0, 78_400
 PER_M = TR / (2 * math.pi * R)  # ticks per metre of wheel travel

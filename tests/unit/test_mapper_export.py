@@ -4,12 +4,12 @@ import math
 
 import numpy as np
 import pytest
+from brooks.services.mapper import mapcli
+from brooks.services.mapper.export import render_png, save_map, save_snapshot, to_mapdata
 from PIL import Image
 
 from brooks.mapfile import load_map
 from brooks.messages import MapSnapshot
-from services.mapper import mapcli
-from services.mapper.export import render_png, save_map, save_snapshot, to_mapdata
 
 
 def test_map_round_trip(tmp_path):

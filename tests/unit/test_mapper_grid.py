@@ -5,8 +5,7 @@ import math
 
 import numpy as np
 import pytest
-
-from services.mapper.grid import GridPoints, OccupancyGrid
+from brooks.services.mapper.grid import GridPoints, OccupancyGrid
 
 HALF = math.radians(15.0)
 

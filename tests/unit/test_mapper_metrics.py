@@ -4,8 +4,7 @@ import math
 
 import numpy as np
 import pytest
-
-from services.mapper.metrics import map_metrics, point_segment_distance
+from brooks.services.mapper.metrics import map_metrics, point_segment_distance
 
 WALL = [0.0, 0.0, 10.0, 0.0]
 

@@ -4,9 +4,9 @@ import math
 
 import numpy as np
 import pytest
+from brooks.services.mapper.points import PointBatcher, echo_points
 
 from brooks.robots import PEOPLEBOT
-from services.mapper.points import PointBatcher, echo_points
 
 SX = [p[0] for p in PEOPLEBOT.sonar]
 SY = [p[1] for p in PEOPLEBOT.sonar]

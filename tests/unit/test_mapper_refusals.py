@@ -8,14 +8,14 @@ import tracemalloc
 
 import numpy as np
 import pytest
+from brooks.services.mapper.core import MAX_WAITING, Mapper, MapperOptions
+from brooks.services.mapper.grid import OccupancyGrid
+from brooks.services.mapper.guard import MARGIN, WheelLimit
+from brooks.services.mapper.odometry import RESYNC
 
 from brooks.messages import MapLines, MapPoints, Odom, Pose, Sonar, WorldInfo
 from brooks.robots import PEOPLEBOT as M
 from brooks.ticks import TickGate
-from services.mapper.core import MAX_WAITING, Mapper, MapperOptions
-from services.mapper.grid import OccupancyGrid
-from services.mapper.guard import MARGIN, WheelLimit
-from services.mapper.odometry import RESYNC
 from tests.unit.test_mapper_core import info
 
 PER_M = M.ticks_per_rev / (2 * math.pi * M.wheel_radius)

@@ -4,9 +4,10 @@ crash), and the mapper's reload (points back, lines rebuilt, batch numbers conti
 
 import logging
 
+from brooks.services.mapper.core import Mapper, MapperOptions
+from brooks.services.mapper.store import HEADER, MAGIC, MapStore, record
+
 from brooks.messages import MapPoints
-from services.mapper.core import Mapper, MapperOptions
-from services.mapper.store import HEADER, MAGIC, MapStore, record
 from tests.unit.test_mapper_core import info
 
 

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import pytest
+from brooks.services.arbiter.resolver import resolve
 
 from brooks.messages import Channel, Desire
-from services.arbiter.resolver import resolve
 
 
 def d(name, prio, **chans):

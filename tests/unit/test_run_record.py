@@ -6,11 +6,11 @@ from __future__ import annotations
 import pytest
 
 from brooks.codec import encode
+from brooks.launch.events import Fired, TableWatch, excuses, swapped_in, token_name
+from brooks.launch.metrics import Excuses, run_metrics, status_faults
+from brooks.launch.recorder import Recorder
+from brooks.launch.scenario import Event, ScenarioError, load_scenario, parse_events
 from brooks.messages import ArbiterStatus, BehaviourStatus, Command, ServiceInfo, Truth
-from services.supervisor.events import Fired, TableWatch, excuses, swapped_in, token_name
-from services.supervisor.metrics import Excuses, run_metrics, status_faults
-from services.supervisor.recorder import Recorder
-from services.supervisor.scenario import Event, ScenarioError, load_scenario, parse_events
 
 
 # scenario events ------------------------------------------------------------------------------

@@ -1,12 +1,12 @@
 """The sim's command line: flag checks exit 2 before any Zenoh work; --mode is shared."""
 
 import pytest
+from brooks.services.sim.options import parser
+from brooks.services.sim.service import cli
+from brooks.services.sim.simulator import SimConfig, Simulator
 
 from brooks.mapfile import load_map
 from brooks.messages import Command
-from services.sim.options import parser
-from services.sim.service import cli
-from services.sim.simulator import SimConfig, Simulator
 
 
 @pytest.mark.parametrize(

@@ -4,12 +4,12 @@ import math
 
 import numpy as np
 import pytest
+from brooks.services.sim.robot import Odometry
+from brooks.services.sim.simulator import SimConfig, Simulator
 
 from brooks.mapfile import MapData
 from brooks.messages import Command
 from brooks.robots import PEOPLEBOT
-from services.sim.robot import Odometry
-from services.sim.simulator import SimConfig, Simulator
 
 OPEN = MapData("open", lines=[(-50, -50, 50, -50)])
 

@@ -3,12 +3,12 @@
 import math
 
 import pytest
+from brooks.services.sim.robot import heading_rate, ramp
+from brooks.services.sim.simulator import SimConfig, Simulator
 
 from brooks.mapfile import MapData
 from brooks.messages import Command
 from brooks.robots import PEOPLEBOT
-from services.sim.robot import heading_rate, ramp
-from services.sim.simulator import SimConfig, Simulator
 
 # A 6 x 10 m box; the robot starts at the origin facing +x, the east wall at x = 1 m.
 BOX = MapData("box", lines=[(1, -5, 1, 5), (-5, -5, -5, 5), (-5, 5, 1, 5), (-5, -5, 1, -5)])
@@ -138,7 +138,7 @@ def test_free_space_shortcut_matches_pymunk(monkeypatch):
         return s.truth("r0")
 
     fast = final_pose()
-    monkeypatch.setattr("services.sim.simulator.FREE_MARGIN", 1e9)  # always step pymunk
+    monkeypatch.setattr("brooks.services.sim.simulator.FREE_MARGIN", 1e9)  # always step pymunk
     slow = final_pose()
     assert (fast.x, fast.y, fast.theta) == pytest.approx((slow.x, slow.y, slow.theta), abs=1e-9)
     assert fast.x != -3.0

@@ -5,11 +5,11 @@ import math
 
 import numpy as np
 import pytest
+from brooks.services.sim.placement import GAP, place_robots
+from brooks.services.sim.simulator import SimConfig, Simulator
+from brooks.services.sim.world import World, segments_cross
 
 from brooks.mapfile import MapData, load_map
-from services.sim.placement import GAP, place_robots
-from services.sim.simulator import SimConfig, Simulator
-from services.sim.world import World, segments_cross
 from tests.conftest import corpus_map
 
 

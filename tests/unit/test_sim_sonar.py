@@ -4,12 +4,18 @@ import math
 
 import numpy as np
 import pytest
+from brooks.services.sim.simulator import SimConfig, Simulator
+from brooks.services.sim.sonar import (
+    SonarModel,
+    SonarParams,
+    cast_circles,
+    cast_segments,
+    cone_pairs,
+)
+from brooks.services.sim.world import Segments
 
 from brooks.mapfile import MapData
 from brooks.robots import SONAR_RING
-from services.sim.simulator import SimConfig, Simulator
-from services.sim.sonar import SonarModel, SonarParams, cast_circles, cast_segments, cone_pairs
-from services.sim.world import Segments
 
 BOX = MapData("box", lines=[(1, -5, 1, 5), (-5, -5, -5, 5), (-5, 5, 1, 5), (-5, -5, 1, -5)])
 FRONT = (3, 4)  # transducers at x = 0.166 m, +-10 degrees

@@ -4,13 +4,13 @@ import math
 
 import numpy as np
 import pytest
+from brooks.services.sim import simulator as simmod
+from brooks.services.sim.simulator import CLEARANCE_MAX, SimConfig, Simulator, TeleportError
 
 from brooks.codec import decode, encode
 from brooks.mapfile import MapData, load_map
 from brooks.messages import Command, Truth
 from brooks.robots import PEOPLEBOT
-from services.sim import simulator as simmod
-from services.sim.simulator import CLEARANCE_MAX, SimConfig, Simulator, TeleportError
 
 # A 6 x 10 m box (x -5..1, y -5..5); the robot starts at the origin facing +x.
 BOX = MapData("box", lines=[(1, -5, 1, 5), (-5, -5, -5, 5), (-5, 5, 1, 5), (-5, -5, 1, -5)])

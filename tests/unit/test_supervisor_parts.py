@@ -6,10 +6,10 @@ from pathlib import Path
 
 import pytest
 
+from brooks.launch.metrics import run_metrics
+from brooks.launch.scenario import ScenarioError, evaluate, load_scenario
+from brooks.launch.table import StackOptions, build_table
 from brooks.messages import ArbiterStatus, BehaviourStatus, Command, Odom, Truth
-from services.supervisor.metrics import run_metrics
-from services.supervisor.scenario import ScenarioError, evaluate, load_scenario
-from services.supervisor.table import StackOptions, build_table
 
 SCENARIOS = sorted((Path(__file__).resolve().parents[2] / "scenarios").glob("*.toml"))
 
@@ -115,7 +115,7 @@ def test_orbit_deg_counts_laps_round_the_centroid():
 
     import numpy as np
 
-    from services.supervisor.metrics import orbit_deg
+    from brooks.launch.metrics import orbit_deg
 
     def track(points):
         return [
@@ -136,8 +136,8 @@ def test_orbit_deg_counts_laps_round_the_centroid():
 
 def _supervisor(tmp_path, table=None, robots=1):
     from brooks import bus
+    from brooks.launch.supervisor import Supervisor
     from brooks.procs import free_port
-    from services.supervisor.supervisor import Supervisor
 
     table = table or build_table(StackOptions(robots=robots, viewer=False))
     return Supervisor(bus.client_bus(free_port(), "tparts"), table, tmp_path / "logs")
@@ -194,7 +194,7 @@ def test_start_refuses_parameters_the_behaviour_refuses(tmp_path):
 
 
 def test_swap_of_a_required_behaviour_is_refused(tmp_path, monkeypatch):
-    from services.behaviours.base import load_behaviour
+    from brooks.behaviour import load_behaviour
 
     monkeypatch.setattr(load_behaviour("avoid"), "required", True, raising=False)
     table = build_table(StackOptions(viewer=False))
@@ -206,8 +206,8 @@ def test_swap_of_a_required_behaviour_is_refused(tmp_path, monkeypatch):
 
 
 def test_require_lists_only_required_classes(monkeypatch):
-    from services.behaviours.base import load_behaviour
-    from services.supervisor.table import arbiter_required
+    from brooks.behaviour import load_behaviour
+    from brooks.launch.table import arbiter_required
 
     for impl in ("avoid", "follow", "wander"):
         monkeypatch.setattr(load_behaviour(impl), "required", impl == "follow", raising=False)
@@ -220,7 +220,7 @@ def test_require_lists_only_required_classes(monkeypatch):
 
 
 def test_params_round_trip_and_merge():
-    from services.supervisor.table import parse_params, spec_params, with_params
+    from brooks.launch.table import parse_params, spec_params, with_params
 
     assert parse_params(["setpoint=0.6", "side=left"]) == {"setpoint": "0.6", "side": "left"}
     spec = build_table(StackOptions(params={"follow": {"setpoint": "0.5", "gain": "2"}}))[3]
@@ -236,7 +236,7 @@ def test_params_round_trip_and_merge():
 
 
 def test_process_names_are_the_liveliness_tokens():
-    from services.supervisor.table import process_name
+    from brooks.launch.table import process_name
 
     table = build_table(StackOptions(robots=2))
     names = [process_name(s) for s in table]

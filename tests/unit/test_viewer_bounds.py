@@ -4,6 +4,9 @@ wire is clipped and escaped before it reaches the page."""
 
 from __future__ import annotations
 
+from brooks.viewer import state as st
+from brooks.viewer import text
+from brooks.viewer.robot import MAX_BEHAVIOURS, MAX_PENDING
 from conftest import truth_at
 
 from brooks.messages import (
@@ -17,9 +20,6 @@ from brooks.messages import (
     Truth,
     WorldInfo,
 )
-from viewer import state as st
-from viewer import text
-from viewer.robot import MAX_BEHAVIOURS, MAX_PENDING
 
 
 def row(name: str, priority: int, **flags) -> BehaviourStatus:

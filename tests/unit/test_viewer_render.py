@@ -7,13 +7,13 @@ import math
 
 import numpy as np
 import pytest
+from brooks.viewer import actions, panel, scene, text
+from brooks.viewer.app import cli
+from brooks.viewer.state import RobotState, Service, Snapshot
 from PIL import Image
 
 from brooks.mapfile import parse_map
 from brooks.messages import ArbiterStatus, BehaviourStatus, Clock, Command
-from viewer import actions, panel, scene, text
-from viewer.app import cli
-from viewer.state import RobotState, Service, Snapshot
 
 
 def test_segments_and_circle_shapes():

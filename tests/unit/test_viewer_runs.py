@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import time
 
+from brooks.viewer import text
+from brooks.viewer.state import StackState
 from conftest import clock_at, truth_at
 
 from brooks.messages import (
@@ -20,8 +22,6 @@ from brooks.messages import (
     Sonar,
     Truth,
 )
-from viewer import text
-from viewer.state import StackState
 
 E1, E2, E3 = 11, 22, 33  # run epochs
 WALL = 1_765_000_000.0  # s since 1970: when the dashboard saw the reset

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import pytest
 import viser
+from brooks.viewer.scene import Scene
+from brooks.viewer.state import RobotState, Snapshot
 
 from brooks.messages import Truth
-from viewer.scene import Scene
-from viewer.state import RobotState, Snapshot
 
 
 @pytest.fixture

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+from brooks.viewer import state as st
 from conftest import status_at, truth_at
 
 from brooks.messages import (
@@ -14,7 +15,6 @@ from brooks.messages import (
     Truth,
 )
 from brooks.robots import PEOPLEBOT
-from viewer import state as st
 
 
 def truth(tick: int, x: float = 0.0, clearance: float = 1.0) -> Truth:

@@ -13,9 +13,9 @@ import sys
 import threading
 
 from brooks import bus
+from brooks.launch.table import MAX_PARAMS, parse_params
 from brooks.logs import clip
 from brooks.messages import SupervisorReply, SupervisorRequest
-from services.supervisor.table import MAX_PARAMS, parse_params
 
 CONNECT_TIMEOUT_S = 1.0
 """s to reach the router before saying that no stack is running."""

@@ -1,7 +1,8 @@
 """The behaviour SDK: an abstract ``Behaviour``, its ``Observation`` in and its ``Wish`` out.
 
-A behaviour is a pure decision object (in the spirit of py_trees): it never touches Zenoh. The
-runner (``services.behaviours.runner``) or an in-process loop (``services.arbiter.inprocess``)
+Users write ``from brooks.behaviour import Behaviour, Observation, Wish``. A behaviour is a pure
+decision object (in the spirit of py_trees): it never touches Zenoh. The runner
+(``brooks.services.behaviours.runner``) or the in-process loop (``brooks.launch.inprocess``)
 feeds it observations and turns its wishes into ``brooks.messages.Desire``.
 
 Lifecycle, in order:
@@ -24,6 +25,8 @@ Behaviours are found by name through the ``brooks.behaviours`` entry-point group
 
 from __future__ import annotations
 
+import ast
+import inspect
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
@@ -220,3 +223,38 @@ def load_behaviour(name: str) -> type[Behaviour]:
                 raise TypeError(f"entry point {name!r} ({ep.value}) is not a Behaviour class")
             return cls
     raise KeyError(f"unknown behaviour {name!r}; registered: {', '.join(registered()) or 'none'}")
+
+
+def behaviour_seed(run_seed: int, robot_index: int, slot: int) -> int:
+    """The random seed of the ``slot``-th behaviour of robot ``robot_index`` in a run seeded
+    ``run_seed``: the same in every launcher, so "seed 1" is one run in process and distributed."""
+    return run_seed * 1000 + robot_index * 100 + slot
+
+
+def parse_value(text: str):
+    """A ``--param`` value: a Python literal (number, bool, string) or else the raw text."""
+    try:
+        return ast.literal_eval(text)
+    except (ValueError, SyntaxError):
+        return {"true": True, "false": False}.get(text.lower(), text)
+
+
+def make_behaviour(
+    impl: str,
+    *,
+    name: str | None = None,
+    priority: int | None = None,
+    params: dict | None = None,
+    seed: int | None = None,
+) -> Behaviour:
+    """An instance of the registered behaviour ``impl`` with these constructor parameters; the
+    ``seed`` goes to classes whose constructor takes one. KeyError for an unknown ``impl``,
+    ValueError ("IMPL: bad parameters: ...") for parameters the class refuses."""
+    cls = load_behaviour(impl)
+    kwargs = dict(params or {})
+    if seed is not None and "seed" in inspect.signature(cls.__init__).parameters:
+        kwargs.setdefault("seed", seed)
+    try:
+        return cls(name=name or impl, priority=priority, **kwargs)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{impl}: bad parameters: {exc}") from None

@@ -32,7 +32,7 @@ from pathlib import Path
 
 from brooks.codec import MAX_NAME
 from brooks.keys import check_chunk
-from services.supervisor.table import StackOptions
+from brooks.launch.table import StackOptions
 
 KNOWN = {
     "description",

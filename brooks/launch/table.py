@@ -95,7 +95,7 @@ def check_name(text: str, what: str = "name") -> str:
 
 def required_behaviours(impls) -> list[str]:
     """Those of ``impls`` whose class says ``required = True`` (the robot stops without them)."""
-    from services.behaviours.base import load_behaviour
+    from brooks.behaviour import load_behaviour
 
     return [i for i in impls if getattr(load_behaviour(i), "required", False)]
 
@@ -233,7 +233,7 @@ def new_behaviour_spec(name: str, robots: list[str]) -> ServiceSpec:
 def check_params(spec: ServiceSpec) -> None:
     """Build the behaviour as its runner would (configuration only, no I/O): ValueError if it
     refuses these parameters."""
-    from services.behaviours.runner import RunnerOptions, build, parse_value
+    from brooks.services.behaviours.runner import RunnerOptions, build, parse_value
 
     args = spec.args
     seed = int(args[args.index("--seed") + 1]) if "--seed" in args else None
@@ -253,7 +253,7 @@ def check_params(spec: ServiceSpec) -> None:
 
 
 def registered() -> list[str]:
-    from services.behaviours.base import registered
+    from brooks.behaviour import registered
 
     return list(registered())
 
@@ -269,6 +269,6 @@ def check_registered(impl: str) -> None:
 
 
 def default_priority(impl: str) -> int:
-    from services.behaviours.base import load_behaviour
+    from brooks.behaviour import load_behaviour
 
     return int(load_behaviour(impl).priority)

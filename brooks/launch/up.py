@@ -12,11 +12,11 @@ from pathlib import Path
 
 from brooks import bus
 from brooks.keys import DEFAULT_NAMESPACE, check_namespace
+from brooks.launch.ready import resume_when_ready
+from brooks.launch.supervisor import Supervisor
+from brooks.launch.table import DEFAULT_BEHAVIOURS, StackOptions, build_table
 from brooks.logs import clip, setup_logging
 from brooks.mapfile import MapError, load_map
-from services.supervisor.ready import resume_when_ready
-from services.supervisor.supervisor import Supervisor
-from services.supervisor.table import DEFAULT_BEHAVIOURS, StackOptions, build_table
 
 log = logging.getLogger("brooks.up")
 
@@ -166,7 +166,7 @@ def options_from_args(args, parser, base: StackOptions | None = None, **extra) -
         load_map(values["map"])
     except MapError as exc:
         parser.error(str(exc))
-    from services.behaviours.base import registered
+    from brooks.behaviour import registered
 
     known = set(registered())
     for b in values["behaviours"]:

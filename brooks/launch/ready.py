@@ -16,8 +16,8 @@ import zenoh
 
 from brooks import bus
 from brooks.keys import Keys
+from brooks.launch.table import ServiceSpec
 from brooks.messages import Reply, SimControl
-from services.supervisor.table import ServiceSpec
 
 log = logging.getLogger("brooks.ready")
 

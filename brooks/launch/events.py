@@ -1,7 +1,7 @@
 """Firing a scenario's events during ``brooks run``, and watching the supervisor's table.
 
 **When an event fires.** The recorder numbers every published tick with a run-wide step
-(services/supervisor/recorder.py). An event for step k fires once the recorder has seen step k.
+(brooks/launch/recorder.py). An event for step k fires once the recorder has seen step k.
 In lock-step the driver then pauses the simulator, which stops at some step p >= k (the tick it
 has published when the pause reaches it: the simulator keeps stepping while the request travels,
 so p - k, the *lag*, is a few ticks and not the same every run; each event's ``fired`` step says
@@ -30,10 +30,10 @@ import time
 from dataclasses import dataclass
 
 from brooks import bus
+from brooks.launch.metrics import Excuses
+from brooks.launch.ready import sim_control
+from brooks.launch.scenario import Event
 from brooks.messages import SupervisorReply, SupervisorRequest
-from services.supervisor.metrics import Excuses
-from services.supervisor.ready import sim_control
-from services.supervisor.scenario import Event
 
 log = logging.getLogger("brooks.run")
 

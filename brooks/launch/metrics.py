@@ -1,6 +1,6 @@
 """Run metrics from what ``brooks run`` recorded: ground truth, odometry and arbiter status.
 
-All distances in m, times in s; a "tick" here is a run step (services/supervisor/recorder.py),
+All distances in m, times in s; a "tick" here is a run step (brooks/launch/recorder.py),
 0..ticks. ``min_clearance_m`` is the closest approach of the robot body to any obstacle (from
 ``Truth.clearance``); the follow error is |clearance - set point| on the ticks where follow won
 while in its FOLLOW state. The control counters say how well the robot was commanded:
@@ -18,8 +18,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from brooks.launch.table import scoped
 from brooks.messages import ArbiterStatus, Odom, Truth
-from services.supervisor.table import scoped
 
 
 def run_metrics(

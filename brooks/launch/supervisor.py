@@ -23,11 +23,8 @@ import zenoh
 
 from brooks import bus
 from brooks.codec import DecodeError, decode, encode, max_bytes
-from brooks.logs import clip
-from brooks.messages import Desire, ServiceInfo, SupervisorReply, SupervisorRequest
-from brooks.procs import Child
-from services.supervisor.ready import TokenWatch, resume_when_ready
-from services.supervisor.table import (
+from brooks.launch.ready import TokenWatch, resume_when_ready
+from brooks.launch.table import (
     ServiceSpec,
     arbiter_required,
     behaviour_spec,
@@ -40,6 +37,9 @@ from services.supervisor.table import (
     process_name,
     with_params,
 )
+from brooks.logs import clip
+from brooks.messages import Desire, ServiceInfo, SupervisorReply, SupervisorRequest
+from brooks.procs import Child
 
 log = logging.getLogger("brooks.supervisor")
 

@@ -23,21 +23,21 @@ from dataclasses import replace
 from pathlib import Path
 
 from brooks import bus
-from brooks.logs import setup_logging
-from brooks.messages import MapSnapshot, Truth, WorldInfo
-from brooks.procs import free_port
-from services.supervisor.events import SETTLE_TICKS, EventDriver, Fired, TableWatch, excuses
-from services.supervisor.ready import resume_when_ready, sim_control, wait_ready
-from services.supervisor.recorder import Recorder
-from services.supervisor.scenario import (
+from brooks.launch.events import SETTLE_TICKS, EventDriver, Fired, TableWatch, excuses
+from brooks.launch.ready import resume_when_ready, sim_control, wait_ready
+from brooks.launch.recorder import Recorder
+from brooks.launch.scenario import (
     Scenario,
     ScenarioError,
     check_event_ticks,
     evaluate,
     load_scenario,
 )
-from services.supervisor.supervisor import Supervisor
-from services.supervisor.table import StackOptions, build_table, robot_ids
+from brooks.launch.supervisor import Supervisor
+from brooks.launch.table import StackOptions, build_table, robot_ids
+from brooks.logs import setup_logging
+from brooks.messages import MapSnapshot, Truth, WorldInfo
+from brooks.procs import free_port
 
 log = logging.getLogger("brooks.run")
 MAX_FAULT_LINES = 20
@@ -137,7 +137,7 @@ def experiment(
 
 def report(result: dict, scenario: Scenario, rec, watch, driver, wall: float, dt: float) -> None:
     """The metrics, and every fault and failed event as one line each, into ``result``."""
-    from services.supervisor.metrics import run_metrics, status_faults
+    from brooks.launch.metrics import run_metrics, status_faults
 
     opts, ticks = scenario.options, scenario.ticks
     status = list(rec.status.values())
@@ -163,7 +163,7 @@ def window_counts(rec: Recorder, f: Fired) -> dict:
     with a live behaviour late: what the event actually cost (it is excused, not hidden)."""
     if f.fired < 0:
         return {"uncommanded": None, "late": None}
-    from services.supervisor.metrics import late_rows
+    from brooks.launch.metrics import late_rows
 
     last = min(f.done + SETTLE_TICKS, rec.ticks)
     steps = [(r, k) for r in rec.robots for k in range(f.event.tick, last + 1)]
@@ -195,14 +195,14 @@ def final_snapshot(
 def map_metrics(
     session, keys, world: WorldInfo, robots: list[str], out: Path, last_tick: int, epoch: int = 0
 ) -> dict:
-    from services.mapper.metrics import map_metrics as compute
+    from brooks.services.mapper.metrics import map_metrics as compute
 
     snap = final_snapshot(session, keys, robots[0], last_tick, epoch)
     if snap is None:
         return {"map_points": 0}
     walls = [tuple(world.walls[i : i + 4]) for i in range(0, len(world.walls), 4)]
     try:
-        from services.mapper.export import save_snapshot
+        from brooks.services.mapper.export import save_snapshot
 
         save_snapshot(snap, out / "map.map")
     except ImportError:
@@ -264,7 +264,7 @@ def main(scenario: Scenario, out: str | Path, stop: threading.Event | None = Non
 
 
 def cli(argv: list[str]) -> int:
-    from services.supervisor.up import add_stack_args, options_from_args
+    from brooks.launch.up import add_stack_args, options_from_args
 
     parser = argparse.ArgumentParser(
         prog="brooks run", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter

@@ -2,7 +2,7 @@
 
 Each tick: every behaviour sees the tick's observation, the resolver merges their wishes, the
 command answers that tick and the simulator steps. It is the fast way to tune behaviours and the
-baseline of the distributed stack's benchmark. ``python -m services.arbiter.inprocess --map
+baseline of the distributed stack's benchmark. ``python -m brooks.launch.inprocess --map
 arena --ticks 6000 --seed 1`` prints the run's figures.
 """
 
@@ -14,10 +14,10 @@ import time
 from collections import Counter
 from dataclasses import dataclass, field
 
+from brooks.behaviour import Behaviour, Observation, load_behaviour
 from brooks.mapfile import load_map
-from services.arbiter.resolver import resolve
-from services.behaviours.base import Behaviour, Observation, load_behaviour
-from services.sim.simulator import SimConfig, Simulator
+from brooks.services.arbiter.resolver import resolve
+from brooks.services.sim.simulator import SimConfig, Simulator
 
 DEFAULT_BEHAVIOURS = ("avoid", "follow", "wander")
 
@@ -96,7 +96,7 @@ def run(
 
 
 def cli(argv: list[str]) -> int:
-    parser = argparse.ArgumentParser(prog="python -m services.arbiter.inprocess")
+    parser = argparse.ArgumentParser(prog="python -m brooks.launch.inprocess")
     parser.add_argument("--map", default="arena")
     parser.add_argument("--ticks", type=int, default=6000)
     parser.add_argument("--seed", type=int, default=1)

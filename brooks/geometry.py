@@ -1,0 +1,10 @@
+"""Plane geometry shared by every part: angles in rad, counter-clockwise, wrapped to [-pi, pi)."""
+
+from __future__ import annotations
+
+import math
+
+
+def wrap(angle: float) -> float:
+    """``angle`` (rad) wrapped to [-pi, pi)."""
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
