@@ -3,7 +3,7 @@
     .venv/bin/python bench/bench_control.py [--ticks 3000] [--rt-ticks 1000] [--fast-ticks 600]
 
 1. Lock-step ticks/s of avoid, follow and wander plus the resolver with the simulator (arena,
-   seed 1): (a) ``services.arbiter.inprocess.run`` in this process; (b) ``brooks run --mode
+   seed 1): (a) ``brooks.launch.inprocess.run`` in this process; (b) ``brooks run --mode
    lockstep --no-mapper`` (real processes, embedded router on a free loopback port), ticks /
    ``wall_time_s`` from its metrics.json. Then a shorter lock-step run of the same services (own
    router here) to show where a tick's time goes: the timed sim (below), a probe process that
@@ -11,7 +11,7 @@
 2. Real time: the same stack with the simulator in ``--mode realtime``, at speed 1 (the headline)
    and sped up (for comparison: on a loaded machine speed-up makes latency look better, since the
    processes never sleep long). The simulator process is the real sim service
-   (``services.sim.service.cli``) with test-side wrappers, no service change: it stamps
+   (``brooks.services.sim.service.cli``) with test-side wrappers, no service change: it stamps
    (CLOCK_MONOTONIC, shared by all processes) each Sonar just before it is published, each
    Command as it reaches the sim's Zenoh handler, and times ``Simulator.step``;
    latency(k) = cmd(k) arrival - sonar(k) publish. The probe measures the same one hop away
@@ -153,7 +153,7 @@ def summary(values_ns) -> str:
 
 # --- the measurements --------------------------------------------------------------------------
 def bench_inprocess(ticks: int) -> float:
-    from services.arbiter.inprocess import run
+    from brooks.launch.inprocess import run
 
     s = run("arena", ticks, 1)
     print(

@@ -18,12 +18,13 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from brooks.services.mapper.core import Mapper, MapperOptions  # noqa: E402
+from brooks.services.mapper.grid import GridPoints, OccupancyGrid  # noqa: E402
+from brooks.services.mapper.metrics import map_metrics  # noqa: E402
+from brooks.services.mapper.ransac import LineMap  # noqa: E402
+
 from brooks.mapfile import load_map  # noqa: E402
 from brooks.messages import Command, Odom  # noqa: E402
-from services.mapper.core import Mapper, MapperOptions  # noqa: E402
-from services.mapper.grid import GridPoints, OccupancyGrid  # noqa: E402
-from services.mapper.metrics import map_metrics  # noqa: E402
-from services.mapper.ransac import LineMap  # noqa: E402
 
 WALLS = np.array(load_map("octagon").lines)
 
@@ -40,8 +41,8 @@ def synth(n, noise=0.01, outliers=0.05, seed=1):
 
 def lap_messages(ticks, sonar_mode="ray"):
     """Odom and sonar of ``ticks`` ticks circling the octagon (seed 1), and the world walls."""
-    from services.sim.simulator import SimConfig, Simulator
-    from services.sim.sonar import SonarParams
+    from brooks.services.sim.simulator import SimConfig, Simulator
+    from brooks.services.sim.sonar import SonarParams
 
     data = load_map("octagon")
     sim = Simulator(data, SimConfig(seed=1, sonar=SonarParams(mode=sonar_mode)))

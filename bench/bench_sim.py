@@ -17,10 +17,11 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from brooks.services.sim.simulator import SimConfig, Simulator  # noqa: E402
+from brooks.services.sim.sonar import SonarParams  # noqa: E402
+
 from brooks.mapfile import load_map  # noqa: E402
 from brooks.messages import Command  # noqa: E402
-from services.sim.simulator import SimConfig, Simulator  # noqa: E402
-from services.sim.sonar import SonarParams  # noqa: E402
 
 BUDGET_S = 3.0
 """s of wall time spent measuring each figure."""

@@ -13,11 +13,11 @@ import time
 from pathlib import Path
 
 import numpy as np
+from brooks.services.mapper.core import Mapper, MapperOptions
+from brooks.services.mapper.store import MapStore
 
 from brooks.messages import MapPoints, RobotInfo
 from brooks.robots import PEOPLEBOT
-from services.mapper.core import Mapper, MapperOptions
-from services.mapper.store import MapStore
 
 
 def square(n: int, rng) -> list[float]:

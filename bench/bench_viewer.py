@@ -20,12 +20,12 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from brooks.viewer.browser import HIDE_NOTICES, launch  # noqa: E402
 from fake_stack import FakeStack  # noqa: E402
 from playwright.sync_api import sync_playwright  # noqa: E402
 
 from brooks import bus  # noqa: E402
 from brooks.procs import Child, free_port  # noqa: E402
-from viewer.headless import HIDE_NOTICES, launch  # noqa: E402
 
 URL = re.compile(r"brooks viewer: (http://\S+)")
 TICK = re.compile(r"tick\s+(\d+)")

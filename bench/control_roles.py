@@ -85,9 +85,10 @@ def role_probe(cfg: bus.BusConfig, out: str) -> None:
 
 def role_timed_sim(out: str, sim_args: list[str]) -> int:
     """The real sim service, stamping each Sonar publish and each Command's arrival."""
+    from brooks.services.sim import service
+    from brooks.services.sim.simulator import Simulator
+
     from brooks.messages import Sonar
-    from services.sim import service
-    from services.sim.simulator import Simulator
 
     sent: dict[int, int] = {}  # tick -> ns just before the sonar put
     got: dict[int, int] = {}  # tick -> ns the first command for it reached the sim's handler

@@ -6,7 +6,7 @@ Installed with ``pip install -e examples/brooks-spiral``, it registers ``spiral`
 
 from __future__ import annotations
 
-from services.behaviours.base import Behaviour, Observation, Wish
+from brooks.behaviour import Behaviour, Observation, Wish
 
 
 class Spiral(Behaviour):
