@@ -14,6 +14,10 @@ Lifecycle, in order:
    restarted; ``brooks.ticks.TickGate`` says ``NEW``). Reset all per-run state here (timers,
    targets, odometry references): the new run's tick 0 follows at once.
 4. ``update(obs) -> Wish | None``: every tick; pure, must not block; ``None`` = no opinion.
+   ``preempted(by)``: before the next ``update`` when this behaviour had the control (it was
+   the arbiter's winner) and a higher priority ``by`` took it while this one still had an
+   opinion; once per spell of control. Yielding (returning None) is not pre-emption. The rule
+   is ``PreemptWatch``; the runner reads the robot's ``ArbiterStatus`` for it.
 5. ``terminate()``: once at shutdown.
 
 ``required = True`` on a class marks a behaviour the robot must not drive without (avoid): the
@@ -200,6 +204,10 @@ class Behaviour(ABC):
     def update(self, obs: Observation) -> Wish | None:
         """Decide for this tick: a Wish, or None for no opinion. Pure, never blocks."""
 
+    def preempted(self, by: str) -> None:  # noqa: B027 (an optional hook)
+        """Called before the next ``update`` when behaviour ``by`` took over the control this
+        behaviour had while it still had an opinion (see ``PreemptWatch``); default no-op."""
+
     def terminate(self) -> None:  # noqa: B027 (an optional hook)
         """Called once at shutdown."""
 
@@ -207,6 +215,33 @@ class Behaviour(ABC):
     def radius(self) -> float:
         """The robot body radius, m (0.34 m PeopleBot before ``setup``)."""
         return self.info.radius if self.info is not None else 0.34
+
+
+class PreemptWatch:
+    """When behaviour ``name`` is pre-empted: the one rule of every launcher.
+
+    A spell of control starts on a tick the arbiter's winner is ``name``. It ends on the first
+    later tick with another winner: that is a pre-emption (``see`` returns the new winner's name,
+    once) if ``name`` still had an opinion (``active``), and not one if it yielded (no opinion) or
+    nobody won (``""``, e.g. a stop for a missing required behaviour). Pure, no I/O.
+    """
+
+    def __init__(self, name: str):
+        self.name = name
+        self.holding = False  # ``name`` won the last tick it was judged on
+
+    def see(self, winner: str, active: bool) -> str | None:
+        """One tick's arbiter verdict (``winner``; ``active``: ``name`` had an opinion); the
+        pre-empting behaviour's name when ``preempted`` is due, else None."""
+        if winner == self.name:
+            self.holding = True
+            return None
+        was, self.holding = self.holding, False
+        return winner if was and active and winner else None
+
+    def reset(self) -> None:
+        """A new run: no spell of control carries over."""
+        self.holding = False
 
 
 def registered() -> list[str]:
