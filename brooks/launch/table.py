@@ -233,23 +233,23 @@ def new_behaviour_spec(name: str, robots: list[str]) -> ServiceSpec:
 def check_params(spec: ServiceSpec) -> None:
     """Build the behaviour as its runner would (configuration only, no I/O): ValueError if it
     refuses these parameters."""
-    from brooks.services.behaviours.runner import RunnerOptions, build, parse_value
+    from brooks.behaviour import make_behaviour, parse_value
 
     args = spec.args
     seed = int(args[args.index("--seed") + 1]) if "--seed" in args else None
     params = {k: parse_value(v) for k, v in spec_params(spec).items()}
-    options = RunnerOptions(
-        impl=spec.impl,
-        name=args[args.index("--name") + 1],
-        robot=spec.robot,
-        priority=spec.priority,
-        params=params,
-        seed=seed,
-    )
     try:
-        build(options)
+        make_behaviour(
+            spec.impl,
+            name=args[args.index("--name") + 1],
+            priority=spec.priority,
+            params=params,
+            seed=seed,
+        )
     except Exception as exc:
-        raise ValueError(clip(f"{spec.impl}: bad parameters: {exc}")) from None
+        raise ValueError(
+            clip(str(exc) if isinstance(exc, ValueError) else f"{spec.impl}: bad parameters: {exc}")
+        ) from None
 
 
 def registered() -> list[str]:
