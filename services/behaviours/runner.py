@@ -6,32 +6,41 @@
 tokens ``<ns>/alive/<NAME>.<robot>`` and ``<ns>/<robot>/alive/behaviour/<NAME>``: "live" means
 "will answer". Each tick for which it holds both odom and sonar it steps the behaviour and
 publishes ``<ns>/<robot>/desire/<NAME>``, an explicit no-opinion Desire included, stamped with
-the sonar's run ``epoch``; this runs in the subscriber callback (``Stepper``), the main thread
-only waits for stop.
+the sonar's run ``epoch``; this runs in the subscriber callback (``BehaviourNode``), the main
+thread only waits for stop.
 
 Odom and sonar pass one ``brooks.ticks.TickGate``: another epoch well into its run, or a tick
 implausibly far ahead, is dropped and counted; a new epoch (the first message, a reset, a
 restarted simulator) drops the pending pairs and calls ``behaviour.initialise()`` before the new
 run's first tick is answered. Nothing from the wire can silence the runner for good: a forged
 far-future tick that got past the gate is forgotten as soon as the real ticks go on (``Pairer``).
+
+It also subscribes to ``<ns>/<robot>/arbiter/status`` (through the same gate; a refused status
+is counted like any other message): when ``brooks.behaviour.PreemptWatch`` says a higher
+priority took the control this behaviour had while it still had an opinion, the runner logs
+"NAME: pre-empted by X at tick K" and calls ``behaviour.preempted(X)``. A behaviour's exception
+in ``initialise`` or ``preempted`` is logged and counted; it never stops the runner.
 """
 
 from __future__ import annotations
 
-import argparse
-import ast
-import inspect
 import logging
-import signal
 import sys
 import threading
 from dataclasses import dataclass, field
 
-from brooks import bus as zbus
-from brooks.behaviour import Behaviour, Observation, load_behaviour, no_opinion, registered
+from brooks import bus, node
+from brooks.behaviour import (
+    Behaviour,
+    Observation,
+    PreemptWatch,
+    make_behaviour,
+    no_opinion,
+    parse_value,
+    registered,
+)
 from brooks.keys import check_chunk
-from brooks.logs import setup_logging
-from brooks.messages import Odom, RobotInfo, Sonar
+from brooks.messages import ArbiterStatus, Odom, RobotInfo, Sonar
 from brooks.ticks import NEW, OK, TickGate
 
 log = logging.getLogger("brooks.behaviour")
@@ -47,6 +56,15 @@ class RunnerOptions:
     priority: int | None = None  # None: the class default
     params: dict[str, object] = field(default_factory=dict)
     seed: int | None = None  # passed on only if the class takes a ``seed``
+
+
+def behaviour_of(options: RunnerOptions) -> Behaviour:
+    """The behaviour ``options`` describe, by ``make_behaviour`` (KeyError for an unknown IMPL,
+    ValueError for bad parameters)."""
+    name = options.name or options.impl
+    return make_behaviour(
+        options.impl, name=name, priority=options.priority, params=options.params, seed=options.seed
+    )
 
 
 class Pairer:
@@ -94,23 +112,18 @@ class Pairer:
         return None
 
 
-def build(options: RunnerOptions) -> Behaviour:
-    """Instantiate the behaviour class with its parameters (KeyError for unknown IMPL)."""
-    cls = load_behaviour(options.impl)
-    kwargs = dict(options.params)
-    if options.seed is not None and "seed" in inspect.signature(cls.__init__).parameters:
-        kwargs.setdefault("seed", options.seed)
-    return cls(name=options.name or options.impl, priority=options.priority, **kwargs)
-
-
-class Stepper:
-    """Steps the behaviour on each complete (odom, sonar) pair and publishes its desire.
+class BehaviourNode:
+    """The Zenoh adapter of one behaviour: steps it on each complete (odom, sonar) pair and
+    publishes its desire; tells it when the arbiter's status shows it was pre-empted.
 
     Called on Zenoh's thread (``Inbox`` ``on_message``), so the desire leaves without waking a
-    second thread; the lock serialises the odom and sonar callbacks, which may run on different
-    threads. Messages before ``start`` (RobotInfo not yet known) and after ``close`` are dropped.
-    Every message passes the gate first; ``NEW`` starts the behaviour afresh (``initialise``).
+    second thread; the lock serialises the callbacks, which may run on different threads.
+    Messages before ``start`` (RobotInfo not yet known) and after ``close`` are dropped. Every
+    message passes the gate first; ``NEW`` starts the behaviour afresh (``initialise``).
     """
+
+    FAILURES_SHOWN = 10
+    """Hook failures logged in full; after that only every hundredth."""
 
     def __init__(self, behaviour: Behaviour, robot: str, reject=None):
         self.behaviour, self.robot = behaviour, robot
@@ -118,20 +131,27 @@ class Stepper:
         self.pub = None
         self.pairer = Pairer()
         self.gate = TickGate()
+        self.watch = PreemptWatch(behaviour.name)
         self.reject = reject  # (key, reason) -> None: counts a refused message (Inbox.reject)
         self.runs = 0  # runs started (initialise calls)
-        self.failures = 0
+        self.failures = 0  # update calls that raised
+        self.preemptions = 0  # preempted calls made
+        self.hook_failures = 0  # initialise or preempted calls that raised
+        self.status_tick = -1  # newest ArbiterStatus tick of this run
         self.lock = threading.Lock()
 
     def start(self, info: RobotInfo, pub) -> None:
+        """Begin answering: the robot's model is known and the desire publisher is ready."""
         with self.lock:
             self.info, self.pub = info, pub
 
     def close(self) -> None:
+        """Stop answering (shutdown): later messages are dropped."""
         with self.lock:
             self.pub = None
 
     def __call__(self, key: str, msg) -> None:
+        """One decoded Odom, Sonar or ArbiterStatus from the wire."""
         with self.lock:
             if self.pub is None:
                 return
@@ -140,26 +160,55 @@ class Stepper:
                 return
             verdict = self.gate.admit(msg.epoch, msg.tick)
             if verdict == NEW:
-                self.pairer.reset()
                 self.start_run()
             elif verdict != OK:
                 self._reject(key, f"{verdict} tick {msg.tick} of epoch {msg.epoch}")
                 return
+            if isinstance(msg, ArbiterStatus):
+                self.judge(msg)
+                return
             pair = self.pairer.add(msg)
             if pair is not None:
-                zbus.put(self.pub, self.step(*pair))
+                bus.put(self.pub, self.step(*pair))
 
     def _reject(self, key: str, reason: str) -> None:
         if self.reject is not None:
             self.reject(key, reason)
 
     def start_run(self) -> None:
-        """A new run: the behaviour's per-run state goes (``initialise``; a bug is logged)."""
+        """A new run: pending pairs, the spell of control and the behaviour's per-run state go
+        (``initialise``; a bug is logged)."""
         self.runs += 1
+        self.pairer.reset()
+        self.watch.reset()
+        self.status_tick = -1
         try:
             self.behaviour.initialise()
         except Exception:
-            log.exception("%s: initialise failed", self.behaviour.name)
+            self._hook_failed("initialise")
+
+    def judge(self, status: ArbiterStatus) -> None:
+        """One tick's arbiter verdict: call ``preempted(by)`` when ``PreemptWatch`` says so."""
+        if status.tick <= self.status_tick:
+            return  # a duplicate or a late one: the newer verdict stands
+        self.status_tick = status.tick
+        name = self.behaviour.name
+        active = any(b.name == name and b.active for b in status.behaviours)
+        by = self.watch.see(status.winner, active)
+        if by is None:
+            return
+        self.preemptions += 1
+        log.info("%s: pre-empted by %s at tick %d", name, by, status.tick)
+        try:
+            self.behaviour.preempted(by)
+        except Exception:
+            self._hook_failed("preempted")
+
+    def _hook_failed(self, hook: str) -> None:
+        self.hook_failures += 1
+        n = self.hook_failures
+        if n <= self.FAILURES_SHOWN or n % 100 == 0:
+            log.exception("%s: %s failed (#%d)", self.behaviour.name, hook, n)
 
     def step(self, odom: Odom, sonar: Sonar):
         """The Desire answering ``sonar.tick`` (no opinion when the behaviour has none or fails)."""
@@ -172,59 +221,51 @@ class Stepper:
                 )
         except Exception:  # a behaviour bug costs one tick, not the service
             self.failures += 1
-            if self.failures <= 10 or self.failures % 100 == 0:
+            if self.failures <= self.FAILURES_SHOWN or self.failures % 100 == 0:
                 log.exception("%s: update failed (#%d)", name, self.failures)
         return no_opinion(robot, name, sonar.tick, sonar.t, b.priority, b.state, sonar.epoch)
 
 
-def main(bus: zbus.BusConfig, options: RunnerOptions, stop: threading.Event | None = None) -> int:
+def main(
+    bus_cfg: bus.BusConfig, options: RunnerOptions, stop: threading.Event | None = None
+) -> int:
     """Run one behaviour until ``stop`` is set."""
     stop = stop or threading.Event()
-    behaviour = build(options)
-    name, robot, keys = behaviour.name, options.robot, bus.keys
-    stepper = Stepper(behaviour, robot)
-    inbox = zbus.Inbox((Odom, Sonar), name=f"{name}.{robot}", on_message=stepper)
-    stepper.reject = inbox.reject
-    with zbus.open_session(bus) as session:
-        subs, info = zbus.join_robot(session, keys, robot, inbox, stop)
+    behaviour = behaviour_of(options)
+    name, robot, keys = behaviour.name, options.robot, bus_cfg.keys
+    bnode = BehaviourNode(behaviour, robot)
+    sensors = bus.Inbox((Odom, Sonar), name=f"{name}.{robot}", on_message=bnode)
+    verdicts = bus.Inbox(ArbiterStatus, name=f"{name}.{robot}", on_message=bnode)
+    status_key = keys.arbiter_status(robot)
+    bnode.reject = lambda key, why: (verdicts if key == status_key else sensors).reject(key, why)
+    with bus.open_session(bus_cfg) as session:
+        subs, info = bus.join_robot(session, keys, robot, sensors, stop)
         if info is None:
             return 0
         behaviour.setup(info)  # initialise() follows on the first message (a new run)
-        stepper.start(info, zbus.publisher(session, keys.desire(robot, name)))
-        tokens = [
-            session.liveliness().declare_token(keys.alive(f"{name}.{robot}")),
-            session.liveliness().declare_token(keys.alive_behaviour(robot, name)),
-        ]
-        log.info("%s (%s, priority %d) live for %s", name, options.impl, behaviour.priority, robot)
-        while not stop.wait(0.5):
-            pass
-        stepper.close()
-        behaviour.terminate()
-        for tok in tokens:
-            tok.undeclare()
+        bnode.start(info, bus.publisher(session, keys.desire(robot, name)))
+        subs.append(session.declare_subscriber(status_key, verdicts))
+        alive = (keys.alive(f"{name}.{robot}"), keys.alive_behaviour(robot, name))
+        with node.tokens(session, *alive):
+            log.info(
+                "%s (%s, priority %d) live for %s", name, options.impl, behaviour.priority, robot
+            )
+            while not stop.wait(0.5):
+                pass
+            bnode.close()
+            behaviour.terminate()
         for sub in subs:
             sub.undeclare()
     return 0
 
 
-def parse_value(text: str):
-    """A --param value: a Python literal (number, bool, string) or else the raw text."""
-    try:
-        return ast.literal_eval(text)
-    except (ValueError, SyntaxError):
-        low = text.lower()
-        return {"true": True, "false": False}.get(low, text)
-
-
 def cli(argv: list[str]) -> int:
     """``brooks behaviour IMPL ...``; unknown IMPL or bad flags exit 2."""
-    parser = argparse.ArgumentParser(
-        prog="brooks behaviour", description="run one registered behaviour as a service"
-    )
+    parser = node.parser("brooks behaviour", "run one registered behaviour as a service")
     parser.add_argument("impl", help=f"registered behaviour ({', '.join(registered())})")
     parser.add_argument("--name", default="", help="service name (default IMPL)")
-    parser.add_argument("--robot", default="r0")
-    parser.add_argument("--priority", type=int, default=None)
+    parser.add_argument("--robot", default="r0", help="the robot it drives")
+    parser.add_argument("--priority", type=int, default=None, help="default: the class's")
     parser.add_argument(
         "--param",
         action="append",
@@ -232,11 +273,11 @@ def cli(argv: list[str]) -> int:
         metavar="KEY=VALUE",
         help="constructor keyword argument (repeatable)",
     )
-    parser.add_argument("--seed", type=int, default=None)
-    parser.add_argument("--log-level", default="INFO")
-    zbus.add_bus_args(parser)
+    parser.add_argument(
+        "--seed", type=int, default=None, help="random seed, if the class takes one"
+    )
     args = parser.parse_args(argv)
-    bus = zbus.bus_from_args(args, parser)
+    bus_cfg = bus.bus_from_args(args, parser)
     if args.impl not in registered():
         parser.error(f"unknown behaviour {args.impl!r}; registered: {', '.join(registered())}")
     params = {}
@@ -260,14 +301,10 @@ def cli(argv: list[str]) -> int:
         seed=args.seed,
     )
     try:
-        build(options)  # bad parameters fail here, before joining the bus
-    except (TypeError, ValueError) as exc:
-        parser.error(f"{args.impl}: bad parameters: {exc}")
-    setup_logging(args.log_level)
-    stop = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    signal.signal(signal.SIGINT, lambda *_: stop.set())
-    return main(bus, options, stop)
+        behaviour_of(options)  # bad parameters fail here, before joining the bus
+    except ValueError as exc:
+        parser.error(str(exc))
+    return node.run(args, main, bus_cfg, options)
 
 
 if __name__ == "__main__":

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import pytest
-from brooks.services.behaviours.runner import Pairer, RunnerOptions, build, parse_value
+from brooks.services.behaviours.runner import Pairer, RunnerOptions, behaviour_of
 
+from brooks.behaviour import parse_value
 from brooks.messages import Sonar
 from tests.conftest import odom_at as odom
 
@@ -40,13 +41,15 @@ def test_memory_stays_bounded_when_one_stream_stops():
     assert len(p.odom) <= 8
 
 
-def test_build_passes_seed_only_when_taken():
-    w = build(RunnerOptions(impl="wander", name="w2", priority=55, seed=9, params={"speed": 0.1}))
+def test_options_pass_the_seed_only_when_taken():
+    w = behaviour_of(
+        RunnerOptions(impl="wander", name="w2", priority=55, seed=9, params={"speed": 0.1})
+    )
     assert (w.name, w.priority, w.seed, w.speed) == ("w2", 55, 9, 0.1)
-    a = build(RunnerOptions(impl="avoid", seed=9))  # Avoid has no seed: not passed
+    a = behaviour_of(RunnerOptions(impl="avoid", seed=9))  # Avoid has no seed: not passed
     assert a.name == "avoid" and a.priority == 70
-    with pytest.raises(TypeError):
-        build(RunnerOptions(impl="avoid", params={"bogus": 1}))
+    with pytest.raises(ValueError, match="avoid: bad parameters"):
+        behaviour_of(RunnerOptions(impl="avoid", params={"bogus": 1}))
 
 
 def test_parse_value():

@@ -1,9 +1,9 @@
-"""The runner's Stepper under faults (no Zenoh): resets, far-future and foreign-epoch ticks."""
+"""The runner's BehaviourNode under faults (no Zenoh): resets, far-future and foreign epochs."""
 
 from __future__ import annotations
 
 from brooks.services.behaviours.cruise import Cruise
-from brooks.services.behaviours.runner import Pairer, Stepper
+from brooks.services.behaviours.runner import BehaviourNode, Pairer
 from conftest import odom_at
 
 from brooks.messages import Sonar
@@ -44,7 +44,7 @@ class Pub:
 
 def stepper():
     b = Counting()
-    s = Stepper(b, "r0")
+    s = BehaviourNode(b, "r0")
     s.rejected = []
     s.reject = lambda key, why: s.rejected.append(why)
     pub = Pub()
