@@ -20,10 +20,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from brooks.services.mapper.core import Mapper, MapperOptions  # noqa: E402
 from brooks.services.mapper.grid import GridPoints, OccupancyGrid  # noqa: E402
-from brooks.services.mapper.metrics import map_metrics  # noqa: E402
 from brooks.services.mapper.ransac import LineMap  # noqa: E402
 
 from brooks.mapfile import load_map  # noqa: E402
+from brooks.mapmetrics import map_metrics  # noqa: E402
 from brooks.messages import Command, Odom  # noqa: E402
 
 WALLS = np.array(load_map("octagon").lines)

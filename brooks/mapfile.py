@@ -2,7 +2,7 @@
 
 The file is mm and degrees; ``MapData`` is m and rad. Header counts and bounds are hints and are
 recounted. Anything malformed raises ``MapError`` naming the file, the line and the reason.
-See ``../shared/reference/aria-facts.md`` section 4 and docs/maps.md.
+The format as Brooks reads and writes it: docs/maps.md.
 """
 
 from __future__ import annotations
@@ -13,8 +13,10 @@ from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 
+import numpy as np
+
 BUILTIN = ("arena", "octagon", "square")
-"""Built-in worlds shipped in brooks/worlds/ for the seed's experiments."""
+"""Built-in worlds shipped in brooks/worlds/ for the report's experiments."""
 
 
 class MapError(ValueError):
@@ -193,5 +195,31 @@ def format_map(data: MapData) -> str:
     return "\n".join(out) + "\n"
 
 
+def from_flat(
+    xy, lines, home: tuple[float, float, float] | None = None, name: str = "map"
+) -> MapData:
+    """A MapData from flat (or (N, 2) / (L, 4)) points and lines, m, as a ``MapSnapshot``
+    carries them; ``home`` (x m, y m, theta rad) becomes a RobotHome object."""
+    pts = _rows(xy, 2)
+    segs = _rows(lines, 4)
+    data = MapData(name=name, lines=segs, points=pts)
+    if home is not None:
+        data.objects.append(MapObject("RobotHome", home[0], home[1], home[2], "Home"))
+    return data
+
+
+def _rows(flat, width: int) -> list[tuple[float, ...]]:
+    """Rows of ``width`` floats from a flat or 2-D sequence; ValueError if it does not divide."""
+    a = np.asarray(flat, dtype=float).reshape(-1, width)
+    return [tuple(float(v) for v in row) for row in a]
+
+
 def save_map(data: MapData, path: str | Path) -> None:
-    Path(path).write_text(format_map(data))
+    """Write ``.map`` text, or a PNG (brooks.mapimage) when ``path`` ends in ``.png``."""
+    path = Path(path)
+    if path.suffix.lower() == ".png":
+        from brooks.mapimage import render_png  # Pillow only for pictures; mapimage needs us
+
+        path.write_bytes(render_png(data))
+    else:
+        path.write_text(format_map(data))

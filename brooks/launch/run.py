@@ -195,18 +195,14 @@ def final_snapshot(
 def map_metrics(
     session, keys, world: WorldInfo, robots: list[str], out: Path, last_tick: int, epoch: int = 0
 ) -> dict:
-    from brooks.services.mapper.metrics import map_metrics as compute
+    from brooks.mapfile import from_flat, save_map
+    from brooks.mapmetrics import map_metrics as compute
 
     snap = final_snapshot(session, keys, robots[0], last_tick, epoch)
     if snap is None:
         return {"map_points": 0}
     walls = [tuple(world.walls[i : i + 4]) for i in range(0, len(world.walls), 4)]
-    try:
-        from brooks.services.mapper.export import save_snapshot
-
-        save_snapshot(snap, out / "map.map")
-    except ImportError:
-        pass
+    save_map(from_flat(snap.xy, snap.lines), out / "map.map")
     return compute(snap.xy, snap.lines, walls)
 
 

@@ -13,11 +13,11 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from pathlib import Path
 
-from brooks.services.mapper.export import render_png, save_map, to_mapdata
-
-from brooks import bus as zbus
-from brooks.mapfile import MapError, load_map
+from brooks import bus, node
+from brooks.mapfile import MapError, from_flat, load_map, save_map
+from brooks.mapimage import render_png
 from brooks.messages import MapSnapshot, RobotInfo
 
 
@@ -30,6 +30,7 @@ def _load(path: str):
 
 
 def cmd_info(args) -> int:
+    """Print a map's counts, bounds (m) and start pose; 2 if it does not parse."""
     data = _load(args.file)
     if data is None:
         return 2
@@ -44,42 +45,41 @@ def cmd_info(args) -> int:
     return 0
 
 
-def cmd_render(args) -> int:
+def cmd_write(args) -> int:
+    """``render`` (a PNG at ``--scale`` px per m) or ``convert`` (``save_map`` by suffix) a
+    map file to ``--output``; 2 if it does not parse."""
     data = _load(args.file)
     if data is None:
         return 2
-    render_png(data, scale=args.scale).save(args.output)
+    if args.cmd == "render":
+        Path(args.output).write_bytes(render_png(data, scale=args.scale))
+    else:
+        save_map(data, args.output)
     print(f"wrote {args.output}")
     return 0
 
 
-def cmd_convert(args) -> int:
-    data = _load(args.file)
-    if data is None:
-        return 2
-    save_map(data, args.output)
-    print(f"wrote {args.output}")
-    return 0
-
-
-def cmd_save(args, bus: zbus.BusConfig) -> int:
-    keys = bus.keys
-    with zbus.open_session(bus) as session:
-        snaps = zbus.request(
+def cmd_save(args, bus_cfg: bus.BusConfig) -> int:
+    """Fetch a running mapper's snapshot (and its robot's start pose as the RobotHome) and write
+    it as ``.map`` or ``.png``; 1 if no mapper answers within ``--timeout`` s."""
+    keys = bus_cfg.keys
+    with bus.open_session(bus_cfg) as session:
+        snaps = bus.request(
             session, keys.map_snapshot(args.robot), None, MapSnapshot, timeout=args.timeout
         )
         if not snaps:
             print(f"no mapper answered on {keys.map_snapshot(args.robot)}", file=sys.stderr)
             return 1
-        infos = zbus.request(session, keys.robot_info(args.robot), None, RobotInfo, timeout=2.0)
+        infos = bus.request(session, keys.robot_info(args.robot), None, RobotInfo, timeout=2.0)
     snap = snaps[0]
     home = (infos[0].start_x, infos[0].start_y, infos[0].start_theta) if infos else None
-    save_map(to_mapdata(snap.xy, snap.lines, home, name=args.robot), args.output)
+    save_map(from_flat(snap.xy, snap.lines, home, name=args.robot), args.output)
     print(f"wrote {args.output}: {len(snap.xy) // 2} points, {len(snap.lines) // 4} lines")
     return 0
 
 
 def cli(argv: list[str]) -> int:
+    """``brooks map info|render|convert|save ...``; a bad flag exits 2, a bad file 2."""
     parser = argparse.ArgumentParser(prog="brooks map", description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="cmd", required=True)
     p = sub.add_parser("info", help="counts, bounds and start pose")
@@ -87,18 +87,20 @@ def cli(argv: list[str]) -> int:
     p = sub.add_parser("render", help="draw a .map to PNG")
     p.add_argument("file")
     p.add_argument("-o", "--output", required=True)
-    p.add_argument("--scale", type=float, default=50.0, help="pixels per metre (default 50)")
+    p.add_argument(
+        "--scale", type=node.positive(float), default=50.0, help="pixels per metre (default 50)"
+    )
     p = sub.add_parser("convert", help="normalise a .map")
     p.add_argument("file")
     p.add_argument("-o", "--output", required=True)
     p = sub.add_parser("save", help="save a running mapper's map (.map or .png)")
     p.add_argument("--robot", default="r0")
     p.add_argument("-o", "--output", required=True)
-    p.add_argument("--timeout", type=float, default=5.0, help="s to wait for the mapper")
-    zbus.add_bus_args(p)
+    p.add_argument(
+        "--timeout", type=node.positive(float), default=5.0, help="s to wait for the mapper"
+    )
+    bus.add_bus_args(p)
     args = parser.parse_args(argv)
-    if args.cmd == "render" and not args.scale > 0:
-        parser.error("--scale must be positive")
     if args.cmd == "save":
-        return cmd_save(args, zbus.bus_from_args(args, p))
-    return {"info": cmd_info, "render": cmd_render, "convert": cmd_convert}[args.cmd](args)
+        return cmd_save(args, bus.bus_from_args(args, p))
+    return cmd_info(args) if args.cmd == "info" else cmd_write(args)

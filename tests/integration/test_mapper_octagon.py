@@ -12,11 +12,10 @@ import math
 import threading
 
 import pytest
-from brooks.services.mapper.export import save_snapshot
-from brooks.services.mapper.metrics import map_metrics
 
 from brooks import bus
-from brooks.mapfile import load_map
+from brooks.mapfile import from_flat, load_map, save_map
+from brooks.mapmetrics import map_metrics
 from brooks.messages import (
     Command,
     MapLines,
@@ -181,7 +180,7 @@ def test_mapper_maps_the_octagon(services, router, client, tmp_path, sonar):
 
     # export, load back, and drive a fresh simulator on the learned map
     path = tmp_path / "learned.map"
-    save_snapshot(snap, path, home=(info.start_x, info.start_y, info.start_theta))
+    save_map(from_flat(snap.xy, snap.lines, (info.start_x, info.start_y, info.start_theta)), path)
     learned = load_map(path)
     assert len(learned.lines) == len(snap.lines) // 4
     assert learned.start_pose() == pytest.approx((6.0, 3.35, 0.0), abs=1e-3)

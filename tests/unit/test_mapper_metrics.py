@@ -4,7 +4,8 @@ import math
 
 import numpy as np
 import pytest
-from brooks.services.mapper.metrics import map_metrics, point_segment_distance
+
+from brooks.mapmetrics import map_metrics, point_segment_distance
 
 WALL = [0.0, 0.0, 10.0, 0.0]
 

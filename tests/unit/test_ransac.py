@@ -4,10 +4,10 @@ import math
 
 import numpy as np
 import pytest
-from brooks.services.mapper.metrics import map_metrics
 from brooks.services.mapper.ransac import Line, LineMap, extract_lines
 
 from brooks.mapfile import load_map
+from brooks.mapmetrics import map_metrics
 
 WALLS = np.array(load_map("octagon").lines)
 
