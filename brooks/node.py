@@ -27,9 +27,17 @@ def parser(prog: str, description: str) -> argparse.ArgumentParser:
     return p
 
 
-def number(kind: type = float, low: float = -math.inf, high: float = math.inf, *, open_low=False):
-    """An argparse ``type`` for a finite number in [low, high] ((low, high] with ``open_low``);
-    anything else (text, nan, inf, out of range) is a clear argparse error, exit 2."""
+def number(
+    kind: type = float,
+    low: float = -math.inf,
+    high: float = math.inf,
+    *,
+    open_low: bool = False,
+    open_high: bool = False,
+):
+    """An argparse ``type`` for a finite number in [low, high] (``open_low``, ``open_high``:
+    that end excluded); anything else (text, nan, inf, out of range) is a clear argparse
+    error, exit 2."""
 
     def parse(text: str):
         try:
@@ -38,30 +46,37 @@ def number(kind: type = float, low: float = -math.inf, high: float = math.inf, *
             raise argparse.ArgumentTypeError(f"{text!r} is not {_article(kind)}") from None
         if not math.isfinite(value):
             raise argparse.ArgumentTypeError(f"{text!r} must be finite")
-        if value < low or value > high or (open_low and value == low):
-            left = "(" if open_low else "["
-            raise argparse.ArgumentTypeError(f"{text!r} must be in {left}{low:g}, {high:g}]")
+        if (
+            value < low
+            or value > high
+            or (open_low and value == low)
+            or (open_high and value == high)
+        ):
+            raise argparse.ArgumentTypeError(
+                f"{text!r} must be {_range(low, high, open_low, open_high)}"
+            )
         return value
 
     return parse
+
+
+def _range(low: float, high: float, open_low: bool, open_high: bool) -> str:
+    """The range in words: "in [0, 1)", ">= 0", "> 0", "<= 60"."""
+    if math.isinf(high):
+        return f"{'>' if open_low else '>='} {low:g}"
+    if math.isinf(low):
+        return f"{'<' if open_high else '<='} {high:g}"
+    return f"in {'(' if open_low else '['}{low:g}, {high:g}{')' if open_high else ']'}"
 
 
 def positive(kind: type = float):
-    """An argparse ``type`` for a finite number above 0 (inf and nan refused)."""
-
-    def parse(text: str):
-        try:
-            value = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not {_article(kind)}") from None
-        if not (math.isfinite(value) and value > 0):
-            raise argparse.ArgumentTypeError(f"{text!r} must be a finite number above 0")
-        return value
-
-    return parse
+    """An argparse ``type`` for a finite number above 0 (text, nan, inf, 0 and below refused,
+    exit 2)."""
+    return number(kind, 0, open_low=True)
 
 
 def _article(kind: type) -> str:
+    """What ``kind`` is called in messages: "an integer" or "a number"."""
     return "an integer" if kind is int else "a number"
 
 
