@@ -6,8 +6,6 @@ from a Zenoh callback, never from the render loop), and answers a one-line text 
 
 from __future__ import annotations
 
-import importlib
-import importlib.metadata
 import io
 import logging
 
@@ -26,21 +24,6 @@ TIMEOUT = 2.0
 """s to wait for a supervisor or simulator answer."""
 MESSAGE = 200
 """Characters of an answer's message shown to the user (clipped, markdown escaped)."""
-
-
-def registered_behaviours() -> list[str]:
-    """Names of the behaviours one can swap in: the behaviours package's registry if it has one,
-    else the ``brooks.behaviours`` entry points."""
-    try:
-        base = importlib.import_module("brooks.behaviour")
-        names = base.registered()
-        return sorted(names)
-    except (ImportError, AttributeError):
-        pass
-    except Exception:  # a broken behaviours package must not break the dashboard
-        log.exception("brooks.behaviour.registered() failed")
-    eps = importlib.metadata.entry_points(group="brooks.behaviours")
-    return sorted({ep.name for ep in eps})
 
 
 class Actions:

@@ -9,26 +9,26 @@ from __future__ import annotations
 
 import argparse
 import logging
-import signal
 import threading
 import time
 from dataclasses import dataclass
 
 import viser
 from brooks.viewer.actions import Actions
-from brooks.viewer.feed import Feed
+from brooks.viewer.feed import ViewerNode
 from brooks.viewer.panel import Panel
 from brooks.viewer.scene import FOLLOW_HEIGHT, FOV, Scene
 from brooks.viewer.state import StackState
 
-from brooks import bus
-from brooks.logs import setup_logging
+from brooks import bus, node
 
 log = logging.getLogger("brooks.viewer")
 
 
 @dataclass
 class ViewerOptions:
+    """The dashboard's settings (the cli's flags)."""
+
     host: str = "127.0.0.1"
     port: int = 8080  # 0 = any free port; viser silently moves on from a busy one
     rate: float = 10.0  # Hz, scene and panel updates sent to browsers
@@ -50,12 +50,12 @@ def place_camera(client: viser.ClientHandle, scene: Scene, follow: tuple | None 
 
 
 class Viewer:
-    """The dashboard: viser server, Zenoh feed, scene and panel, driven by ``run``."""
+    """The dashboard: viser server, its Zenoh node, scene and panel, driven by ``run``."""
 
     def __init__(self, session, bus_cfg: bus.BusConfig, options: ViewerOptions):
         self.options = options
         self.state = StackState()
-        self.feed = Feed(session, bus_cfg.keys, self.state)
+        self.node = ViewerNode(session, bus_cfg.keys, self.state)
         self.server = viser.ViserServer(host=options.host, port=options.port, verbose=False)
         self.server.gui.configure_theme(control_width="large", show_share_button=False)
         self.scene = Scene(self.server, options.point_size)
@@ -66,6 +66,7 @@ class Viewer:
 
     @property
     def url(self) -> str:
+        """Where browsers reach the dashboard (the port viser actually bound)."""
         return f"http://{self.options.host}:{self.server.get_port()}/"
 
     def frame_world(self) -> None:
@@ -81,9 +82,11 @@ class Viewer:
         self._framed = True
 
     def run(self, stop: threading.Event) -> None:
-        """Render loop on this thread; the feed runs on its own thread."""
-        feed = threading.Thread(target=self.feed.run, args=(stop,), name="viewer-feed", daemon=True)
-        feed.start()
+        """Render loop on this thread; the Zenoh node's worker runs on its own thread."""
+        worker = threading.Thread(
+            target=self.node.run, args=(stop,), name="viewer-feed", daemon=True
+        )
+        worker.start()
         period = 1.0 / max(self.options.rate, 0.1)
         follow_period = 1.0 / max(self.options.follow_rate, 0.1)
         next_t, next_follow, version = time.monotonic(), 0.0, -1
@@ -110,10 +113,11 @@ class Viewer:
             next_t += period
             stop.wait(max(0.0, next_t - time.monotonic()))
             next_t = max(next_t, time.monotonic() - period)
-        feed.join(2.0)
+        worker.join(2.0)
 
     def close(self) -> None:
-        self.feed.close()
+        """Undeclare the node's subscriptions and stop the web server."""
+        self.node.close()
         self.server.stop()
 
 
@@ -122,8 +126,7 @@ def main(
 ) -> int:
     """Serve the dashboard until ``stop`` is set; ``ready(url)`` is called once it listens."""
     stop = stop or threading.Event()
-    with bus.open_session(bus_cfg) as session:
-        token = session.liveliness().declare_token(bus_cfg.keys.alive("viewer"))
+    with bus.open_session(bus_cfg) as session, node.tokens(session, bus_cfg.keys.alive("viewer")):
         viewer = Viewer(session, bus_cfg, options)
         try:
             print(f"brooks viewer: {viewer.url}", flush=True)
@@ -132,37 +135,37 @@ def main(
             viewer.run(stop)
         finally:
             viewer.close()
-            token.undeclare()
     return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="brooks viewer", description=__doc__.splitlines()[0])
+    """The cli's flags: address, port, update rate and map point size, plus log and bus flags."""
+    p = node.parser("brooks viewer", __doc__.splitlines()[0])
     p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
-    p.add_argument("--port", type=int, default=8080, help="HTTP port (0 = any free port)")
-    p.add_argument("--rate", type=float, default=10.0, help="browser updates per second")
-    p.add_argument("--point-size", type=float, default=0.03, help="map point size, m")
-    p.add_argument("--log-level", default="INFO")
-    bus.add_bus_args(p)
+    p.add_argument(
+        "--port",
+        type=node.number(int, 0, 65535),
+        default=8080,
+        help="HTTP port (0 = any free port)",
+    )
+    p.add_argument(
+        "--rate", type=node.number(float, 0.1, 60), default=10.0, help="browser updates per second"
+    )
+    p.add_argument(
+        "--point-size",
+        type=node.number(float, 0, 1, open_low=True),
+        default=0.03,
+        help="map point size, m, in (0, 1]",
+    )
     return p
 
 
 def cli(argv: list[str]) -> int:
+    """``brooks viewer``: parse and check the flags (exit 2 on bad ones), then serve."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    if not 0 <= args.port <= 65535:
-        parser.error("--port must be in 0-65535")
-    if not 0.1 <= args.rate <= 60:
-        parser.error("--rate must be in 0.1-60 Hz")
-    if not 0 < args.point_size <= 1:
-        parser.error("--point-size must be in (0, 1] m")
     bus_cfg = bus.bus_from_args(args, parser)
-    setup_logging(args.log_level)
-    stop = threading.Event()
-    for sig in (signal.SIGTERM, signal.SIGINT):
-        signal.signal(sig, lambda *_: stop.set())
-    return main(
-        bus_cfg,
-        ViewerOptions(host=args.host, port=args.port, rate=args.rate, point_size=args.point_size),
-        stop,
+    options = ViewerOptions(
+        host=args.host, port=args.port, rate=args.rate, point_size=args.point_size
     )
+    return node.run(args, main, bus_cfg, options)

@@ -1,7 +1,9 @@
 """Driving the dashboard in Debian's headless Chromium (Playwright), for tests and benchmarks.
 
-Flags from ../shared/reference/zenoh-viser-notes.md: SwiftShader WebGL, and no background
-networking (which would flood a closed network). Never ``playwright install``.
+Chromium runs headless with software WebGL (SwiftShader through ANGLE: viser's three.js scene
+needs WebGL and there is no GPU) and without background networking, component updates or sync
+(which would keep trying to reach Google from a closed network). It is Debian's
+``/usr/bin/chromium``; never ``playwright install`` (it downloads a browser).
 """
 
 from __future__ import annotations

@@ -13,28 +13,15 @@ from __future__ import annotations
 import logging
 import queue
 import threading
+import time
 
 import zenoh
 from brooks.viewer.state import StackState
 
-from brooks import bus
+from brooks import bus, messages
 from brooks.codec import max_bytes
 from brooks.keys import Keys
 from brooks.logs import clip
-from brooks.messages import (
-    ArbiterStatus,
-    Clock,
-    MapLines,
-    MapPoints,
-    MapSnapshot,
-    Pose,
-    RobotInfo,
-    Sonar,
-    SupervisorReply,
-    SupervisorRequest,
-    Truth,
-    WorldInfo,
-)
 
 log = logging.getLogger("brooks.viewer")
 
@@ -46,22 +33,22 @@ SUPERVISOR_TIMEOUT = 1.0
 """s to wait for the supervisor's ``list``; two misses in a row mean "no supervisor"."""
 
 
-class Feed:
-    """Subscribes to the stack, feeds a StackState, and fetches world, robot info, snapshots and
-    the supervisor's table.
+class ViewerNode:
+    """The dashboard's Zenoh adapter: subscribes to the stack, feeds a StackState, and fetches
+    world, robot info, snapshots and the supervisor's table.
 
     Requests are retried every ``retry`` s until answered, so the dashboard can join a stack at
     any time; the supervisor is asked every ``services_period`` s.
     """
 
     TOPICS = (
-        ("clock", Clock),
-        ("*/truth", Truth),
-        ("*/sonar", Sonar),
-        ("*/map/pose", Pose),
-        ("*/map/points", MapPoints),
-        ("*/map/lines", MapLines),
-        ("*/arbiter/status", ArbiterStatus),
+        ("clock", messages.Clock),
+        ("*/truth", messages.Truth),
+        ("*/sonar", messages.Sonar),
+        ("*/map/pose", messages.Pose),
+        ("*/map/points", messages.MapPoints),
+        ("*/map/lines", messages.MapLines),
+        ("*/arbiter/status", messages.ArbiterStatus),
     )
 
     def __init__(
@@ -121,8 +108,6 @@ class Feed:
         asker.join(5.0)
 
     def _ask_loop(self, stop: threading.Event) -> None:
-        import time
-
         next_services = 0.0
         while not stop.is_set():
             self.poll()
@@ -140,11 +125,11 @@ class Feed:
             need_info = [n for n, r in st.robots.items() if r.info is None]
             need_snap = [n for n, r in st.robots.items() if r.needs_snapshot]
         if need_world:
-            self._ask(self.keys.world(), WorldInfo)
+            self._ask(self.keys.world(), messages.WorldInfo)
         for name in need_info:
-            self._ask(self.keys.robot_info(name), RobotInfo)
+            self._ask(self.keys.robot_info(name), messages.RobotInfo)
         for name in need_snap:
-            self._ask(self.keys.map_snapshot(name), MapSnapshot)
+            self._ask(self.keys.map_snapshot(name), messages.MapSnapshot)
 
     def poll_services(self) -> None:
         """The supervisor's table for the panel's health line; two misses clear it."""
@@ -152,8 +137,8 @@ class Feed:
             replies = bus.request(
                 self.session,
                 self.keys.supervisor(),
-                SupervisorRequest(op="list"),
-                SupervisorReply,
+                messages.SupervisorRequest(op="list"),
+                messages.SupervisorReply,
                 timeout=SUPERVISOR_TIMEOUT,
             )
         except zenoh.ZError as exc:  # session closing
@@ -188,5 +173,6 @@ class Feed:
             log.debug("query %s failed: %s", key, exc)
 
     def close(self) -> None:
+        """Undeclare the subscriptions (the session is the caller's to close)."""
         for s in self.subs:
             s.undeclare()

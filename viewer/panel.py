@@ -17,11 +17,12 @@ import time
 
 import numpy as np
 import viser
-from brooks.viewer.actions import Actions, map_file, registered_behaviours, render_png
+from brooks.viewer.actions import Actions, map_file, render_png
 from brooks.viewer.scene import LAYERS, Scene
 from brooks.viewer.state import MAX_BEHAVIOURS, Snapshot
 from brooks.viewer.text import behaviour_text, clock_text, health_text
 
+from brooks.behaviour import registered
 from brooks.logs import clip
 
 LABEL = 40
@@ -45,8 +46,8 @@ def _finite_rows(a: np.ndarray) -> np.ndarray:
 
 def plot_arrays(r) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:
     """((t, follow error), (t, min sonar, clearance)) over the last minute, thinned to
-    PLOT_POINTS; samples without a value (no edge within FOLLOW_RANGE, no sonar yet) are left
-    out, so the line joins across them."""
+    PLOT_POINTS; samples without a value (no edge within ``brooks.edges.DETECT``, no sonar or
+    RobotInfo yet) are left out, so the line joins across them."""
     a = np.asarray(r.plot if r is not None else [], dtype=np.float64).reshape(-1, 4)
     a = a[:: max(1, math.ceil(len(a) / PLOT_POINTS))]  # thin to bound the bytes per update
     e = _finite_rows(a[:, :2])
@@ -76,7 +77,7 @@ class Panel:
         with gui.add_folder("Behaviours"):
             self.behaviour_box = gui.add_folder("controls")
             self.swap_from = gui.add_dropdown("swap", ("-",), initial_value="-")
-            impls = tuple(registered_behaviours()) or ("-",)
+            impls = tuple(registered()) or ("-",)
             self.swap_to = gui.add_dropdown("for", impls, initial_value=impls[0])
             self._button(
                 "swap",

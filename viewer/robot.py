@@ -13,6 +13,10 @@ import collections
 import math
 from dataclasses import dataclass, field, replace
 
+import numpy as np
+
+from brooks import edges
+from brooks.behaviour import Observation
 from brooks.messages import ArbiterStatus, MapPoints, MapSnapshot, Pose, RobotInfo, Sonar, Truth
 
 SAMPLE_DT = 0.2
@@ -21,12 +25,6 @@ PLOT_WINDOW = 60.0
 """s of sim time the live plots cover."""
 TRAIL_LEN = 600
 """Trail samples kept per robot (two minutes of sim time at SAMPLE_DT)."""
-FOLLOW_SETPOINT = 0.5
-"""m, the seed's edge-following distance; the plotted follow error is side range - this."""
-FOLLOW_RANGE = 1.0
-"""m, edges farther than this are not followed (the seed's 1000 mm)."""
-SIDE_MIN, SIDE_MAX = math.radians(30.0), math.radians(130.0)
-"""|heading| band (rad) of the side-looking transducers used for the follow error."""
 MAX_BEHAVIOURS = 32
 """Behaviour rows kept per robot (the arbiter's own limit); the highest priorities win."""
 MAX_PENDING = 64
@@ -34,17 +32,27 @@ MAX_PENDING = 64
 
 
 def follow_error(sonar: Sonar, info: RobotInfo | None) -> float:
-    """Nearest side-looking sonar range minus FOLLOW_SETPOINT, m; NaN when no edge is in range.
+    """The follow error of this sweep (``brooks.edges``: the nearest edge's distance from the
+    body minus ``SET_POINT``), m; NaN without an edge within ``DETECT``.
 
-    Without RobotInfo every transducer counts. This is the dashboard's own estimate of what the
-    follow behaviour is correcting, so it shows even while another behaviour wins.
+    It needs the robot's RobotInfo (transducer poses, body radius): without it, or when the
+    sweep does not match it, the error is unknown and NaN. This is the dashboard's view of what
+    the follow behaviour corrects (at its default set point and range), shown even while
+    another behaviour wins.
     """
-    ranges = sonar.ranges
-    if info is not None and len(info.sonar_heading) == len(ranges):
-        side = [SIDE_MIN <= abs(h) <= SIDE_MAX for h in info.sonar_heading]
-        ranges = [r for r, s in zip(ranges, side, strict=True) if s]
-    near = min(ranges, default=math.inf)
-    return near - FOLLOW_SETPOINT if near <= FOLLOW_RANGE else math.nan
+    if info is None or len(info.sonar_heading) != len(sonar.ranges):
+        return math.nan
+    obs = Observation(
+        tick=sonar.tick,
+        t=sonar.t,
+        ranges=np.asarray(sonar.ranges, dtype=float),
+        sonar_x=np.asarray(info.sonar_x, dtype=float),
+        sonar_y=np.asarray(info.sonar_y, dtype=float),
+        sonar_heading=np.asarray(info.sonar_heading, dtype=float),
+        max_range=sonar.max_range,
+    )  # odometry stays at its defaults: the edge is in the robot frame
+    near = edges.nearest_edge(obs, info.radius)
+    return edges.follow_error(near) if math.isfinite(near) else math.nan
 
 
 def _pending() -> collections.deque:
@@ -96,6 +104,7 @@ class RobotState:
         self.last_sample_t = -math.inf
 
     def clear_map(self) -> None:
+        """Forget the map (the mapper started over) and ask for a snapshot."""
         self.points = []
         self.lines = []
         self.map_seq = -1

@@ -119,9 +119,11 @@ class Scene:
         self.chunks_sent = 0
 
     def set_visible(self, layer: str, visible: bool) -> None:
+        """Show or hide one of the ``LAYERS`` (the panel's layer checkboxes)."""
         self.layers[layer].visible = visible
 
     def camera_target(self) -> tuple[float, float, float]:
+        """(x, y, height) m of a top-down camera that sees all the walls."""
         return view_height(self.walls)
 
     def update(self, snap: Snapshot) -> None:

@@ -30,8 +30,6 @@ import time
 from dataclasses import dataclass, field
 
 from brooks.viewer.robot import (  # noqa: F401 (the names the dashboard's users import from here)
-    FOLLOW_RANGE,
-    FOLLOW_SETPOINT,
     MAX_BEHAVIOURS,
     MAX_PENDING,
     PLOT_WINDOW,

@@ -10,7 +10,7 @@ import threading
 import pytest
 from brooks.viewer import text
 from brooks.viewer.actions import Actions
-from brooks.viewer.feed import Feed
+from brooks.viewer.feed import ViewerNode
 from brooks.viewer.state import MAX_SERVICES, StackState
 
 from brooks import bus
@@ -67,7 +67,7 @@ def test_hostile_messages_are_refused_or_bounded_and_the_live_run_still_shows(ro
     state = StackState(clock=lambda: 0.0)  # the gates' quiet second never passes: no timing luck
     stop = threading.Event()
     with bus.open_session(router.bus) as session:
-        feed = Feed(session, keys, state, retry=0.2, services_period=0.2)
+        feed = ViewerNode(session, keys, state, retry=0.2, services_period=0.2)
         worker = threading.Thread(target=feed.run, args=(stop,), daemon=True)
         worker.start()
         try:

@@ -9,7 +9,7 @@ import time
 import urllib.request
 
 import pytest
-from brooks.viewer.feed import Feed
+from brooks.viewer.feed import ViewerNode
 from brooks.viewer.state import StackState
 
 from brooks import bus
@@ -65,7 +65,7 @@ def test_feed_joining_late_gets_world_info_and_the_whole_map(router, services, c
 
     first = wait_for(snapshot_points, timeout=40, what="the mapper to hold some points")
     state = StackState()
-    feed = Feed(client, keys, state, retry=0.2)
+    feed = ViewerNode(client, keys, state, retry=0.2)
     stop = threading.Event()
     worker = threading.Thread(target=feed.run, args=(stop,), daemon=True)
     worker.start()

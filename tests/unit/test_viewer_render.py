@@ -111,13 +111,19 @@ def test_render_png_draws_points_in_black_on_white():
     assert actions.render_png([], [])  # empty map: still a PNG
 
 
-def test_registered_behaviours_lists_the_seed_behaviours():
-    names = actions.registered_behaviours()
-    assert {"avoid", "follow", "wander"} <= set(names)
-
-
 @pytest.mark.parametrize(
-    "argv", [["--port", "-1"], ["--rate", "0"], ["--port", "x"], ["--namespace", "a b"]]
+    "argv",
+    [
+        ["--port", "-1"],
+        ["--port", "65536"],
+        ["--port", "x"],
+        ["--rate", "0"],
+        ["--rate", "inf"],
+        ["--rate", "61"],
+        ["--point-size", "0"],
+        ["--point-size", "nan"],
+        ["--namespace", "a b"],
+    ],
 )
 def test_bad_cli_arguments_exit_2(argv):
     with pytest.raises(SystemExit) as exc:

@@ -7,6 +7,7 @@ import math
 from brooks.viewer import state as st
 from conftest import status_at, truth_at
 
+from brooks import edges
 from brooks.messages import (
     MapPoints,
     MapSnapshot,
@@ -50,20 +51,27 @@ def test_plot_keeps_only_the_last_minute():
     assert span > st.PLOT_WINDOW - 1.0
 
 
-def test_follow_error_uses_side_sonars_and_is_nan_without_an_edge():
+def sweep(ranges: list[float]) -> Sonar:
+    return Sonar(robot="r0", tick=0, t=0, ranges=ranges, max_range=5.0)
+
+
+def test_follow_error_is_the_edges_definition_and_nan_without_an_edge():
     i = info()
     ranges = [5.0] * 16
-    assert math.isnan(
-        st.follow_error(Sonar(robot="r0", tick=0, t=0, ranges=ranges, max_range=5.0), i)
-    )
-    ranges[0] = 0.7  # transducer 0 looks left (90 degrees)
-    err = st.follow_error(Sonar(robot="r0", tick=0, t=0, ranges=ranges, max_range=5.0), i)
-    assert math.isclose(err, 0.7 - st.FOLLOW_SETPOINT)
+    assert math.isnan(st.follow_error(sweep(ranges), i))  # no echo at all
+    ranges[0] = 1.0  # transducer 0 at (0.069, 0.136) m looks left (90 degrees)
+    body = math.hypot(0.069, 0.136 + 1.0) - i.radius  # echo's distance from the body, m
+    err = st.follow_error(sweep(ranges), i)
+    assert math.isclose(err, edges.follow_error(body), abs_tol=1e-3)
+    assert math.isclose(err, body - edges.SET_POINT, abs_tol=1e-3)
+    assert math.isnan(st.follow_error(sweep(ranges), None))  # no transducer poses, no radius
+    ranges[0] = 1.5  # 1.3 m from the body: beyond DETECT
+    assert math.isnan(st.follow_error(sweep(ranges), i))
     ranges = [5.0] * 16
-    ranges[3] = 0.3  # straight ahead (10 degrees): not a side sonar
-    assert math.isnan(
-        st.follow_error(Sonar(robot="r0", tick=0, t=0, ranges=ranges, max_range=5.0), i)
-    )
+    ranges[11] = 0.3  # straight back (-170 degrees): outside the edge span
+    assert math.isnan(st.follow_error(sweep(ranges), i))
+    ranges[3] = 0.3  # ahead (10 degrees): within the span, an edge like any other
+    assert st.follow_error(sweep(ranges), i) < 0
 
 
 def test_late_joiner_holds_batches_until_the_snapshot_then_appends_newer_ones():
