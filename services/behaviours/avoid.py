@@ -1,17 +1,17 @@
-"""Obstacle avoidance (seed section 3.1): binary control, turn hard away from what is ahead.
+"""Obstacle avoidance (the report's section 3.1): binary control, turn hard away from what is ahead.
 
 "Ahead" means: an echo from a front transducer (heading within +-``ahead_deg``, default 50 deg,
 so transducers 1-6 of the PeopleBot ring) whose echo point lies within ``proximity`` (0.25 m)
 of the robot's *body*, not of the transducer face. The ring sits well inside the 0.34 m body
 circle, so a raw range of 0.25 m from the front transducers would already be only ~0.08 m from
-the body: measuring from the body is what makes the seed's 0.10 m goal reachable.
+the body: measuring from the body is what makes the report's 0.10 m goal reachable.
 
 While something is ahead the behaviour asks for a heading change of +-135 deg at 0.025 m/s
 (strength 1.0): left when the nearest echo is on the right, right when it is on the left, left
 when head-on (both sides within ``head_on_tolerance``). Once turning it keeps its direction
-until the way ahead is clear, so it does not dither in corners (seed Fig. 12c).
+until the way ahead is clear, so it does not dither in corners (the report's Figure 12c).
 
-Two additions to the seed, found by tuning in ``brooks.launch.inprocess``: the +-90 deg side
+Two additions to the report, found by tuning in ``brooks.launch.inprocess``: the +-90 deg side
 transducers also trigger, at ``side_proximity`` (0.12 m), since a convex corner can slip between
 the front rays; and closer than ``stop_distance`` (0.18 m) the turn is made on the spot, since
 the robot's rotation cannot reverse at once and 0.025 m/s forward pushed it into corners.
@@ -54,6 +54,7 @@ class Avoid(Behaviour):
         self.stop_distance = float(stop_distance)
 
     def update(self, obs: Observation) -> Wish | None:
+        """Turn hard away while something is near ahead (or at the side); None when clear."""
         clear = obs.clearances(self.radius)
         h = np.abs(obs.sonar_heading)
         ahead = h <= self.ahead + 1e-9

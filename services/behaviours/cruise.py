@@ -1,6 +1,6 @@
 """cruise: drive straight on at a constant velocity (ARIA's ConstantVelocity action).
 
-Not one of the seed's behaviours: the seed's avoid and follow experiments drive the robot at an
+Not one of the report's behaviours: the report's avoid and follow experiments drive the robot at an
 obstacle or along an edge, and something has to push it forward when neither has an opinion.
 Lowest priority (10), so every other behaviour subsumes it.
 """
@@ -21,5 +21,6 @@ class Cruise(Behaviour):
         self.vel = float(vel)
 
     def update(self, obs: Observation) -> Wish | None:
+        """Always ``vel`` m/s straight on."""
         self.state = "CRUISE"
         return Wish(vel=self.vel, heading=0.0)

@@ -1,23 +1,27 @@
-"""Edge following (seed section 3.2): a PID on the distance to the nearest edge.
+"""Edge following (the report's section 3.2): a PID on the distance to the nearest edge.
 
 The edge distance is the nearest echo's distance from the robot *body* (circle of the robot's
-radius), among the edge transducers. It is followed when within ``detect`` (1.0 m) at a set
-point of ``setpoint`` (0.5 m). The PID keeps the seed's units so its gains mean what they
-meant: error in mm, output a heading change in degrees, converted to rad at the end:
+radius), among the edge readings (``brooks.edges``, the one definition of "the edge" and of the
+follow error). It is followed when within ``detect`` (default ``edges.DETECT``, the report's
+1000 mm) at a set point of ``setpoint`` (default ``edges.SET_POINT``, the report's 500 mm). The
+PID keeps the report's units so its gains mean what they meant: error in mm, output a heading
+change in degrees, converted to rad at the end:
 
-    e = (distance - setpoint) in mm;  P = Kp e;  I = Ki * sum(last 50 e);  D = Kd (e - e_last)
-    out_deg = P + I + D;  edge on the left: heading = +out;  edge on the right: heading = -out
+    e = follow_error(distance, setpoint) in mm;  P = Kp e;  I = Ki * sum(last 50 e)
+    D = Kd (e - e_last);  out_deg = P + I + D
+    edge on the left: heading = +out;  edge on the right: heading = -out
 
 So too far from a left edge (e > 0) turns left, towards it; closing in on it (e falling) turns
 right. The output is clamped to +-``max_turn_deg`` (90 deg) per tick.
 
-Edge readings: echoes whose bearing from the robot centre is within +-``span_deg`` (110 deg),
-as ARIA's ``currentReadingPolar(-110, 110)`` picks them: the front transducers and both pairs of
-+-90 deg side ones (the rear pair sits 0.157 m back, so corners are taken late and wide, as the
-seed says). ``use_side=False`` drops the +-90 deg transducers; without them the octagon is lost
-from the outside. ``smooth`` averages the distance over that many ticks (1: raw, the seed's)
-for noisy sonar. The followed side sticks while it still has an edge in range; the PID memory
-is cleared when following starts or the side changes. See docs/behaviours.md for figures.
+Edge readings: echoes whose bearing from the robot centre is within +-``span_deg`` (default
+``edges.SPAN``, 110 deg), as ARIA's ``currentReadingPolar(-110, 110)`` picks them: the front
+transducers and both pairs of +-90 deg side ones (the rear pair sits 0.157 m back, so corners
+are taken late and wide, as the report says). ``use_side=False`` drops the +-90 deg
+transducers; without them the octagon is lost from the outside. ``smooth`` averages the
+distance over that many ticks (1: raw, the report's) for noisy sonar. The followed side sticks
+while it still has an edge in range; the PID memory is cleared when following starts or the
+side changes. See docs/behaviours.md for figures.
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ from collections import deque
 
 import numpy as np
 
+from brooks import edges
 from brooks.behaviour import Behaviour, Observation, Wish
 
 
@@ -38,17 +43,17 @@ class Follow(Behaviour):
 
     def __init__(
         self,
-        setpoint: float = 0.5,  # m from the body
-        detect: float = 1.0,  # m from the body: edges farther away are ignored
+        setpoint: float = edges.SET_POINT,  # m from the body
+        detect: float = edges.DETECT,  # m from the body: edges farther away are ignored
         kp: float = 0.03,  # deg per mm
         ki: float = 0.00005,  # deg per mm, on the sum of the last `window` errors
         kd: float = 1.3,  # deg per mm of change per tick
         window: int = 50,  # ring-buffer length for the integral
         speed: float = 0.15,  # m/s while following
-        span_deg: float = 110.0,  # deg, edge transducers' heading span
+        span_deg: float = math.degrees(edges.SPAN),  # deg, edge readings' bearing span
         use_side: bool = True,  # include the +-90 deg side transducers
         max_turn_deg: float = 90.0,  # deg, clamp on the heading change per tick
-        smooth: int = 1,  # ticks of distance averaged before the PID (1: raw, the seed)
+        smooth: int = 1,  # ticks of distance averaged before the PID (1: raw, the report's)
         **base,
     ):
         super().__init__(**base)
@@ -64,22 +69,16 @@ class Follow(Behaviour):
         self.side = 0  # +1 edge on the left, -1 on the right, 0 none
 
     def initialise(self) -> None:
+        """A new run: no followed side, no PID or smoothing memory."""
         super().initialise()
         self.errors.clear()
         self.distances.clear()
         self.side = 0
 
-    def edge_mask(self, obs: Observation) -> np.ndarray:
-        """Which readings may be edges: echo bearing (from the robot centre) within the span."""
-        ex, ey = obs.echo_points()
-        mask = np.abs(np.arctan2(ey, ex)) <= self.span + 1e-9
-        if not self.use_side:
-            mask &= np.abs(np.abs(obs.sonar_heading) - math.pi / 2) > math.radians(1.0)
-        return mask
-
     def update(self, obs: Observation) -> Wish | None:
+        """Steer on the nearest edge of the followed side (None when no edge is in range)."""
         clear = obs.clearances(self.radius)
-        mask = self.edge_mask(obs) & (clear <= self.detect)
+        mask = edges.edge_mask(obs, self.span, self.use_side) & (clear <= self.detect)
         if not mask.any():
             self.state, self.side = "IDLE", 0
             self.errors.clear()
@@ -100,8 +99,8 @@ class Follow(Behaviour):
         return Wish(vel=self.speed, heading=self.side * math.radians(self.pid(distance)))
 
     def pid(self, distance: float) -> float:
-        """The seed's PID: distance m in, heading change deg out (clamped)."""
-        error = (distance - self.setpoint) * 1000.0  # mm
+        """The report's PID: distance m in, heading change deg out (clamped)."""
+        error = edges.follow_error(distance, self.setpoint) * 1000.0  # mm
         last = self.errors[-1] if self.errors else error
         self.errors.append(error)
         out = self.kp * error + self.ki * sum(self.errors) + self.kd * (error - last)

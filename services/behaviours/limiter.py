@@ -59,6 +59,7 @@ class Limiter(Behaviour):
         return float(clear[box].min()) if box.any() else math.inf
 
     def update(self, obs: Observation) -> Wish | None:
+        """A ``max_vel`` limit (m/s) from the front distance; None beyond the slow distance."""
         d = self.front_distance(obs)
         if d < self.stop_distance:
             self.state = "STOP"

@@ -1,11 +1,11 @@
-"""Wandering (seed section 3.3): straight for a random distance, then a random turn.
+"""Wandering (the report's section 3.3): straight for a random distance, then a random turn.
 
 Drive at ``speed`` (0.05 m/s) for a random ``500 + rand() % 1000`` mm (0.5-1.5 m, measured by
 odometry from where the last turn ended), then turn by ``20 + rand() % 140`` degrees (20-159);
-an odd angle turns right, an even one left, as in the seed. The turn is complete when the
+an odd angle turns right, an even one left, as in the report. The turn is complete when the
 odometry heading reaches (or passes) the heading at its start plus the angle, within
 ``tolerance_deg``; a turn that other behaviours keep undoing is given up after
-``turn_timeout`` (15 s, an addition to the seed against livelock). During a turn the
+``turn_timeout`` (15 s, an addition to the report against livelock). During a turn the
 behaviour asks for the remaining heading change at zero speed. It always has an opinion, so it
 is the fallback when nothing else wants to move.
 The random source is ``random.Random(seed)``: one seed, one trace.
@@ -17,11 +17,7 @@ import math
 import random
 
 from brooks.behaviour import Behaviour, Observation, Wish
-
-
-def wrap(a: float) -> float:
-    """Angle wrapped to [-pi, pi), rad."""
-    return (a + math.pi) % (2 * math.pi) - math.pi
+from brooks.geometry import wrap
 
 
 class Wander(Behaviour):
@@ -57,6 +53,7 @@ class Wander(Behaviour):
         self.turn_sign = 0
 
     def initialise(self) -> None:
+        """A new run: the random source restarts from ``seed`` and a first leg is drawn."""
         super().initialise()
         self.rng = random.Random(self.seed)
         self.origin = None
@@ -64,14 +61,15 @@ class Wander(Behaviour):
         self.distance = self.draw_distance()
 
     def draw_distance(self) -> float:
-        """m, as the seed: ``rand() % 1000 + 500`` mm."""
+        """m, as the report: ``rand() % 1000 + 500`` mm."""
         return (self.min_mm + self.rng.randrange(self.max_mm - self.min_mm)) / 1000.0
 
     def draw_angle(self) -> int:
-        """deg, as the seed: ``rand() % 140 + 20``."""
+        """deg, as the report: ``rand() % 140 + 20``."""
         return self.min_deg + self.rng.randrange(self.max_deg - self.min_deg)
 
     def update(self, obs: Observation) -> Wish | None:
+        """Drive the leg, then turn by the drawn angle (the remaining heading change, rad)."""
         if self.state not in ("FORWARD", "TURN_LEFT", "TURN_RIGHT"):
             self.initialise()
         if self.origin is None:

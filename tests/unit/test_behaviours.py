@@ -1,4 +1,4 @@
-"""Unit tests of the seed's behaviours: the smallest observation in, the desire out."""
+"""Unit tests of the report's behaviours: the smallest observation in, the desire out."""
 
 from __future__ import annotations
 
@@ -164,7 +164,7 @@ def test_follow_derivative_damps_closing_in():
 
 
 def test_follow_span_includes_side_sensors_unless_told_not_to():
-    # the seed's +-110 deg span is on the echo's bearing from the robot centre (ARIA's
+    # the report's +-110 deg span is on the echo's bearing from the robot centre (ARIA's
     # currentReadingPolar): the +90 deg side transducer's echo at 0.5 m is inside it
     r = with_range(0, 0.5)
     w = make(Follow).update(obs(r))
