@@ -1,7 +1,8 @@
 """Robot models from ARIA's parameter files, in SI units (m, rad, s).
 
-Numbers come from ``../shared/reference/aria-facts.md`` section 1 and 2 (ARIA ``p3dx.p``,
-``peoplebot-sh.p``, MobileSim's ``max_speed``). ARIA's mm and degrees are converted here, once.
+Numbers come from ARIA's robot parameter files ``p3dx.p`` and ``peoplebot-sh.p`` and from
+MobileSim's ``max_speed`` (docs/simulator.md lists them). ARIA's mm and degrees are converted
+here, once.
 """
 
 from __future__ import annotations

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from brooks.services.sim.simulator import SimConfig
 from brooks.services.sim.sonar import SonarParams
 
-from brooks import bus as busmod
+from brooks import node
 from brooks.robots import MODELS
 
 SIM_MODES = ("realtime", "lockstep")
@@ -36,6 +36,7 @@ class SimOptions:
     pause_at: int = 0  # pause (and keep serving) once this tick is published; 0: never
 
     def sim_config(self) -> SimConfig:
+        """The ``Simulator``'s part of these settings."""
         return SimConfig(
             model=self.model,
             robots=self.robots,
@@ -60,59 +61,34 @@ def _start(text: str) -> tuple[float, float, float]:
     return values
 
 
-def _positive(kind):
-    def parse(text: str):
-        try:
-            value = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-        if not (value > 0 and math.isfinite(value)):
-            raise argparse.ArgumentTypeError(f"{text!r} must be > 0")
-        return value
-
-    return parse
-
-
-def _fraction(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not 0.0 <= value < 1.0:
-        raise argparse.ArgumentTypeError(f"{text!r} must be in [0, 1)")
-    return value
-
-
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="brooks sim",
-        description="The Brooks simulator service (docs/simulator.md).",
-    )
+    """``brooks sim``'s flags: every ``SimOptions`` field, the log level and the bus's."""
+    p = node.parser("brooks sim", "The Brooks simulator service (docs/simulator.md).")
     d = SimOptions()
     p.add_argument("--map", default=d.map, help="built-in arena, octagon, square or a .map path")
     p.add_argument("--model", choices=sorted(MODELS), default=d.model)
-    p.add_argument("--robots", type=_positive(int), default=d.robots)
-    p.add_argument("--seed", type=int, default=d.seed)
+    p.add_argument("--robots", type=node.positive(int), default=d.robots)
+    p.add_argument("--seed", type=int, default=d.seed, help="random seed of the run")
     p.add_argument("--mode", choices=SIM_MODES, default=d.mode, help="clock mode")
-    p.add_argument("--speed", type=_positive(float), default=d.speed, help="real-time factor")
-    p.add_argument("--dt", type=_positive(float), default=d.dt, help="control period, s")
-    p.add_argument("--substeps", type=_positive(int), default=d.substeps)
+    p.add_argument("--speed", type=node.positive(float), default=d.speed, help="real-time factor")
+    p.add_argument("--dt", type=node.positive(float), default=d.dt, help="control period, s")
+    p.add_argument("--substeps", type=node.positive(int), default=d.substeps)
     p.add_argument(
         "--lockstep-timeout",
-        type=_positive(float),
+        type=node.positive(float),
         default=d.lockstep_timeout,
         help="s (wall) to wait for controllers each tick",
     )
     p.add_argument(
         "--watchdog",
-        type=_positive(float),
+        type=node.positive(float),
         default=d.watchdog,
         help="s (sim) after which a command is stale and the robot stops",
     )
     p.add_argument("--sonar", choices=["cone", "ray"], default=d.sonar)
     p.add_argument(
         "--odom-error",
-        type=_fraction,
+        type=node.number(float, 0.0, 1.0, open_high=True),
         default=None,
         help="uniform +- fraction of each tick's distance and turn (default: model's)",
     )
@@ -123,14 +99,14 @@ def parser() -> argparse.ArgumentParser:
         metavar="X,Y,THETA",
         help="r0's start pose, m, m, rad (default: the map's RobotHome)",
     )
-    p.add_argument("--ticks", type=int, default=0, help="stop after N ticks (0: forever)")
+    p.add_argument(
+        "--ticks", type=node.number(int, 0), default=0, help="stop after N ticks (0: forever)"
+    )
     p.add_argument(
         "--pause-at",
-        type=int,
+        type=node.number(int, 0),
         default=0,
         metavar="N",
         help="pause once tick N is published, so a run ends on an exact tick",
     )
-    p.add_argument("--log-level", default="INFO")
-    busmod.add_bus_args(p)
     return p

@@ -16,16 +16,12 @@ import math
 import numpy as np
 import pymunk
 
+from brooks.geometry import wrap
 from brooks.messages import Command
 from brooks.robots import RobotModel
 
 ROBOT = 2
 """pymunk collision type of robot bodies."""
-
-
-def wrap(angle: float) -> float:
-    """Angle wrapped to [-pi, pi)."""
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def ramp(current: float, target: float, accel: float, decel: float, dt: float) -> float:

@@ -16,16 +16,15 @@ clipped text, and a message that fails to publish is counted and logged, not rai
 from __future__ import annotations
 
 import logging
-import signal
 import threading
 import time
 
 from brooks.services.sim.options import SimOptions, parser
 from brooks.services.sim.simulator import Simulator, TeleportError
 
-from brooks import bus as busmod
+from brooks import bus, node
 from brooks.codec import DecodeError
-from brooks.logs import clip, setup_logging
+from brooks.logs import clip
 from brooks.mapfile import MapError, load_map
 from brooks.messages import Clock, Command, Reply, SimControl
 
@@ -39,11 +38,12 @@ LOG_FIRST = 10
 
 
 def _log_some(count: int, text: str, *args) -> None:
+    """Log a warning for the first ``LOG_FIRST`` counts, then every hundredth."""
     if count <= LOG_FIRST or count % 100 == 0:
         log.warning(text, *args)
 
 
-class SimService:
+class SimNode:
     """The bus side of one simulator run: publishers, command intake, control requests."""
 
     def __init__(self, session, keys, sim: Simulator, options: SimOptions):
@@ -62,22 +62,22 @@ class SimService:
         self.publish_errors = 0  # messages that could not be built or sent
         self.bad_requests = 0  # control requests that did not decode or failed
         self.pubs = {
-            r: tuple(busmod.publisher(session, k(r)) for k in (keys.odom, keys.sonar, keys.truth))
+            r: tuple(bus.publisher(session, k(r)) for k in (keys.odom, keys.sonar, keys.truth))
             for r in sim.names
         }
-        self.clock_pub = busmod.publisher(session, keys.clock())
+        self.clock_pub = bus.publisher(session, keys.clock())
         on_command = self.on_command if self.lockstep else None
-        self.inbox = busmod.Inbox(Command, name="sim.cmd", on_message=on_command)
+        self.inbox = bus.Inbox(Command, name="sim.cmd", on_message=on_command)
         self.cmd_sub = session.declare_subscriber(f"{keys.ns}/*/cmd", self.inbox)
         self.control = session.declare_queryable(keys.sim_control())
         self.info = [
-            busmod.serve(session, keys.robot_info(r), self._info_handler(r), name=f"info {r}")
+            bus.serve(session, keys.robot_info(r), self._info_handler(r), name=f"info {r}")
             for r in sim.names
         ]
         world = sim.world_info(options.mode)
-        self.world = busmod.serve(session, keys.world(), lambda _req: world, name="world")
+        self.world = bus.serve(session, keys.world(), lambda _req: world, name="world")
         self.controllers = (
-            {r: busmod.Liveliness(session, keys.alive_controllers(r)) for r in sim.names}
+            {r: bus.Liveliness(session, keys.alive_controllers(r)) for r in sim.names}
             if self.lockstep
             else {}
         )
@@ -93,9 +93,9 @@ class SimService:
         sim = self.sim
         for r, (p_odom, p_sonar, p_truth) in self.pubs.items():
             try:
-                busmod.put(p_odom, sim.odom(r))
-                busmod.put(p_sonar, sim.sonar(r))
-                busmod.put(p_truth, sim.truth(r))
+                bus.put(p_odom, sim.odom(r))
+                bus.put(p_sonar, sim.sonar(r))
+                bus.put(p_truth, sim.truth(r))
             except Exception as exc:  # a bad value or a bus error must not stop the loop
                 self._publish_failed(f"{r} tick {sim.tick}", exc)
         if self.pause_at and sim.tick >= self.pause_at:
@@ -104,9 +104,10 @@ class SimService:
         self.publish_clock()
 
     def publish_clock(self) -> None:
+        """This tick's ``Clock`` (mode, speed, paused, epoch); a failure is counted, not raised."""
         speed = 0.0 if self.lockstep else self.options.speed
         try:
-            busmod.put(
+            bus.put(
                 self.clock_pub,
                 Clock(
                     tick=self.sim.tick,
@@ -201,7 +202,7 @@ class SimService:
         Each is read size-limited and answered with clipped text; none can raise out of here."""
         while (query := self.control.try_recv()) is not None:
             try:
-                reply = self.handle(busmod.read_request(query, SimControl))
+                reply = self.handle(bus.read_request(query, SimControl))
             except DecodeError as exc:
                 self.bad_requests += 1
                 _log_some(self.bad_requests, "bad control request: %s", clip(exc))
@@ -210,7 +211,7 @@ class SimService:
                 self.bad_requests += 1
                 log.exception("control request failed")
                 reply = Reply(ok=False, message=f"error: {clip(exc)}")
-            busmod.answer(query, reply)
+            bus.answer(query, reply)
             try:
                 query.drop()
             except Exception as exc:  # already gone
@@ -253,6 +254,7 @@ class SimService:
         log.info("sim: reset at tick %d: epoch %d -> %d", tick, old, self.sim.epoch)
 
     def status(self) -> str:
+        """One line of ``key=value`` counters: tick, time, epoch, mode, refusals, errors."""
         return (
             f"tick={self.sim.tick} t={self.sim.t:.3f} epoch={self.sim.epoch} "
             f"mode={self.options.mode} paused={self.paused} robots={len(self.sim.names)} "
@@ -261,17 +263,20 @@ class SimService:
         )
 
     def close(self) -> None:
+        """Stop tracking the controllers' liveliness (the session closes the rest)."""
         for live in self.controllers.values():
             live.undeclare()
 
 
-def main(bus: busmod.BusConfig, options: SimOptions, stop: threading.Event | None = None) -> int:
+def main(bus_cfg: bus.BusConfig, options: SimOptions, stop: threading.Event | None = None) -> int:
     """Run the simulator until ``stop`` is set or ``options.ticks`` ticks have passed."""
     stop = stop or threading.Event()
     sim = Simulator(load_map(options.map), options.sim_config())
-    with busmod.open_session(bus) as session:
-        token = session.liveliness().declare_token(bus.keys.alive("sim"))
-        svc = SimService(session, bus.keys, sim, options)
+    with (
+        bus.open_session(bus_cfg) as session,
+        node.tokens(session, bus_cfg.keys.alive("sim")),
+    ):
+        svc = SimNode(session, bus_cfg.keys, sim, options)
         log.info(
             "sim: map %s, %d x %s, %s, seed %d",
             sim.world.name,
@@ -297,15 +302,15 @@ def main(bus: busmod.BusConfig, options: SimOptions, stop: threading.Event | Non
                 svc.publish_errors,
             )
             svc.close()
-            token.undeclare()
     return 0
 
 
-def _done(svc: SimService) -> bool:
+def _done(svc: SimNode) -> bool:
+    """Has the run reached ``--ticks`` (never, when it is 0)?"""
     return svc.options.ticks > 0 and svc.sim.tick >= svc.options.ticks
 
 
-def _run_realtime(svc: SimService, stop: threading.Event) -> None:
+def _run_realtime(svc: SimNode, stop: threading.Event) -> None:
     """Ticks on absolute deadlines ``dt / speed`` apart; the newest command wins."""
     period = svc.options.dt / svc.options.speed
     deadline = time.monotonic()
@@ -335,9 +340,9 @@ def _run_realtime(svc: SimService, stop: threading.Event) -> None:
             deadline = time.monotonic()
 
 
-def _run_lockstep(svc: SimService, stop: threading.Event) -> None:
+def _run_lockstep(svc: SimNode, stop: threading.Event) -> None:
     """Paused until resume; then each tick steps once every live controller has answered
-    (``SimService.on_command``) or, here, when ``lockstep_timeout`` s pass without that."""
+    (``SimNode.on_command``) or, here, when ``lockstep_timeout`` s pass without that."""
     timeout = svc.options.lockstep_timeout
     while not stop.is_set():
         with svc.lock:
@@ -363,21 +368,15 @@ def _run_lockstep(svc: SimService, stop: threading.Event) -> None:
 
 
 def cli(argv: list[str]) -> int:
+    """``brooks sim [flags]`` (docs/simulator.md); bad flags, a bad map or a robot count that
+    does not fit exit 2 before anything joins the bus."""
     p = parser()
     args = p.parse_args(argv)
-    bus = busmod.bus_from_args(args, p)
-    if args.ticks < 0 or args.pause_at < 0:
-        p.error("--ticks and --pause-at must be >= 0")
+    bus_cfg = bus.bus_from_args(args, p)
     fields = {k: v for k, v in vars(args).items() if k in SimOptions.__annotations__}
     options = SimOptions(**fields)
     try:
         Simulator(load_map(options.map), options.sim_config())
-    except MapError as exc:
+    except (MapError, ValueError) as exc:
         p.error(str(exc))
-    except ValueError as exc:
-        p.error(str(exc))
-    setup_logging(args.log_level)
-    stop = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    signal.signal(signal.SIGINT, lambda *_: stop.set())
-    return main(bus, options, stop)
+    return node.run(args, main, bus_cfg, options)

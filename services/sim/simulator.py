@@ -20,10 +20,11 @@ from dataclasses import dataclass, field
 import numpy as np
 import pymunk
 from brooks.services.sim.placement import place_robots
-from brooks.services.sim.robot import ROBOT, Robot, wrap
+from brooks.services.sim.robot import ROBOT, Robot
 from brooks.services.sim.sonar import SonarModel, SonarParams
 from brooks.services.sim.world import WALL, World
 
+from brooks.geometry import wrap
 from brooks.mapfile import MapData
 from brooks.messages import Command, Odom, RobotInfo, Sonar, Truth, WorldInfo
 from brooks.robots import get_model

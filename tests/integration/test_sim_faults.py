@@ -1,6 +1,6 @@
 """The simulator under faults, as its own process on a real router: run epochs, resets in
 lock-step, hostile control requests and commands, refused teleports; plus one in-process
-SimService on the real router for a publish that fails.
+SimNode on the real router for a publish that fails.
 
 Every "nothing moved" check is paired with the same input made valid, which does move the
 robot, so a check that cannot fail would show.
@@ -15,7 +15,7 @@ import time
 import msgpack
 import pytest
 from brooks.services.sim.options import SimOptions
-from brooks.services.sim.service import SimService
+from brooks.services.sim.service import SimNode
 from brooks.services.sim.simulator import Simulator
 
 from brooks import bus
@@ -336,7 +336,7 @@ def test_a_robot_whose_messages_fail_does_not_stop_the_others(router, client):
     keys = router.keys
     subs = [client.declare_subscriber(f"{keys.ns}/**", collect)]
     sim = Simulator(load_map("arena"), SimOptions(robots=2).sim_config())
-    svc = SimService(client, keys, sim, SimOptions(robots=2, mode="lockstep"))
+    svc = SimNode(client, keys, sim, SimOptions(robots=2, mode="lockstep"))
 
     def broken(_robot):
         raise ValueError("x" * 5000)
