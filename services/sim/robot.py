@@ -48,6 +48,7 @@ class Odometry:
         self.reset(x, y, theta)
 
     def reset(self, x: float, y: float, theta: float) -> None:
+        """Start over at pose (x m, y m, theta rad), at rest, with the encoder counts at 0."""
         self.x, self.y, self.theta = x, y, theta
         self.v = self.w = 0.0
         self.left = self.right = 0.0  # m of wheel travel, cumulative
@@ -107,6 +108,7 @@ class Robot:
         self.contacts: list[tuple[float, float]] = []  # contact normals (into the obstacle)
 
     def clear_command(self) -> None:
+        """Forget the command: zero targets, no heading target (the robot ramps to a stop)."""
         self.target_v = 0.0
         self.target_w = 0.0
         self.target_angle: float | None = None  # unwrapped body angle to turn to, rad
@@ -114,6 +116,7 @@ class Robot:
 
     @property
     def pose(self) -> tuple[float, float, float]:
+        """True (x m, y m, body angle rad, unwrapped) of the pymunk body."""
         p = self.body.position
         return p.x, p.y, self.body.angle
 

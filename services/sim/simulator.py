@@ -230,6 +230,7 @@ class Simulator:
         return self._ranges
 
     def sonar(self, robot: str) -> Sonar:
+        """This tick's ``Sonar`` of ``robot``: the 16 ranges, m."""
         rs = self._ranges[self._index[robot]]
         return Sonar(
             robot=robot,
@@ -241,6 +242,7 @@ class Simulator:
         )
 
     def odom(self, robot: str) -> Odom:
+        """This tick's ``Odom`` of ``robot``: dead-reckoned pose, velocities, encoders, stall."""
         r = self.robots[robot]
         o = r.odom
         left, right = o.ticks
@@ -260,6 +262,7 @@ class Simulator:
         )
 
     def truth(self, robot: str) -> Truth:
+        """This tick's ``Truth`` of ``robot``: true pose and velocities, clearance m, contact."""
         r = self.robots[robot]
         x, y, a = r.pose
         return Truth(
@@ -277,10 +280,12 @@ class Simulator:
         )
 
     def robot_info(self, robot: str) -> RobotInfo:
+        """``robot``'s ``RobotInfo``: the model's geometry and limits and its start pose."""
         x, y, a = self.robots[robot].start
         return self.model.info(robot, (x, y, wrap(a)), self.config.sonar.max_range)
 
     def world_info(self, mode: str = "lockstep") -> WorldInfo:
+        """The ``WorldInfo`` served at ``<ns>/world``: walls, points, robots, dt s, clock mode."""
         return WorldInfo(
             name=self.world.name,
             walls=self.world.flat_walls(),

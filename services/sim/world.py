@@ -111,4 +111,5 @@ class World:
         return [float(v) for v in self.segments.ravel()]
 
     def flat_points(self) -> list[float]:
+        """Map points as ``[x1, y1, x2, y2, ...]`` m (for WorldInfo)."""
         return [float(v) for v in self.points.ravel()]
