@@ -17,13 +17,15 @@ import time
 
 import numpy as np
 import viser
-from brooks.viewer.actions import Actions, map_file, render_png
+from brooks.viewer.actions import Actions
 from brooks.viewer.scene import LAYERS, Scene
 from brooks.viewer.state import MAX_BEHAVIOURS, Snapshot
 from brooks.viewer.text import behaviour_text, clock_text, health_text
 
 from brooks.behaviour import registered
 from brooks.logs import clip
+from brooks.mapfile import format_map, from_flat
+from brooks.mapimage import render_png
 
 LABEL = 40
 """Characters of a behaviour name in a folder or button label."""
@@ -139,29 +141,15 @@ class Panel:
         return button
 
     def _download(self, event, kind: str) -> None:
+        """Send the chosen robot's map to the browser that pressed the button."""
         snap = self.state.snapshot()
-        r = snap.robots.get(self.robot_dd.value)
-        if r is None or event.client is None:
+        out = map_download(snap, self.robot_dd.value, kind)
+        if out is None or event.client is None:
             log.warning("save map: no robot %r or no client", self.robot_dd.value)
             return
-        points, lines = r.points[: r.n_points], r.lines
-        name = f"{snap.world.name if snap.world else 'map'}-{r.robot}"
-        if kind == "png":
-            walls = snap.world.walls if snap.world else []
-            event.client.send_file_download(
-                f"{name}.png", render_png(points, lines, walls), save_immediately=True
-            )
-        else:
-            event.client.send_file_download(
-                f"{name}.map", map_file(name, points, lines), save_immediately=True
-            )
-        log.info(
-            "sent %s.%s (%d points) to client %d",
-            name,
-            kind,
-            len(points) // 2,
-            event.client.client_id,
-        )
+        filename, content, n = out
+        event.client.send_file_download(filename, content, save_immediately=True)
+        log.info("sent %s (%d points) to client %d", filename, n, event.client.client_id)
 
     def _set(self, handle, text: str) -> None:
         """Write ``text`` to a markdown handle only when it changed."""
@@ -232,3 +220,19 @@ def control_names(r, snap: Snapshot) -> list[str]:
         elif r.robot == "r0" and not (base and suffix in robots):
             names.add(s.name)
     return sorted(names)[:MAX_BEHAVIOURS]
+
+
+def map_download(snap: Snapshot, robot: str, kind: str) -> tuple[str, bytes, int] | None:
+    """(file name, content, map points) of ``robot``'s map as ``kind`` ``"png"`` (the core's
+    picture, ``brooks.mapimage``, over the world's true walls) or ``"map"`` (``.map`` text);
+    None for a robot the snapshot does not hold."""
+    r = snap.robots.get(robot)
+    if r is None:
+        return None
+    name = f"{snap.world.name if snap.world else 'map'}-{r.robot}"
+    data = from_flat(r.points[: r.n_points], r.lines, name=name)
+    if kind == "png":
+        content = render_png(data, snap.world.walls if snap.world else [])
+    else:
+        content = format_map(data).encode()
+    return f"{name}.{kind}", content, len(data.points)

@@ -13,11 +13,18 @@ import collections
 import math
 from dataclasses import dataclass, field, replace
 
-import numpy as np
-
 from brooks import edges
 from brooks.behaviour import Observation
-from brooks.messages import ArbiterStatus, MapPoints, MapSnapshot, Pose, RobotInfo, Sonar, Truth
+from brooks.messages import (
+    ArbiterStatus,
+    MapPoints,
+    MapSnapshot,
+    Odom,
+    Pose,
+    RobotInfo,
+    Sonar,
+    Truth,
+)
 
 SAMPLE_DT = 0.2
 """s of sim time between trail and plot samples (5 samples per sim second)."""
@@ -25,6 +32,9 @@ PLOT_WINDOW = 60.0
 """s of sim time the live plots cover."""
 TRAIL_LEN = 600
 """Trail samples kept per robot (two minutes of sim time at SAMPLE_DT)."""
+AT_REST = Odom("", 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0, False)  # x y theta v w 0, no stall
+"""The odometry the follow error's Observation carries: none is needed, the edge is measured in
+the robot frame (tick and time come from the sonar)."""
 MAX_BEHAVIOURS = 32
 """Behaviour rows kept per robot (the arbiter's own limit); the highest priorities win."""
 MAX_PENDING = 64
@@ -42,15 +52,7 @@ def follow_error(sonar: Sonar, info: RobotInfo | None) -> float:
     """
     if info is None or len(info.sonar_heading) != len(sonar.ranges):
         return math.nan
-    obs = Observation(
-        tick=sonar.tick,
-        t=sonar.t,
-        ranges=np.asarray(sonar.ranges, dtype=float),
-        sonar_x=np.asarray(info.sonar_x, dtype=float),
-        sonar_y=np.asarray(info.sonar_y, dtype=float),
-        sonar_heading=np.asarray(info.sonar_heading, dtype=float),
-        max_range=sonar.max_range,
-    )  # odometry stays at its defaults: the edge is in the robot frame
+    obs = Observation.from_messages(info, AT_REST, sonar)
     near = edges.nearest_edge(obs, info.radius)
     return edges.follow_error(near) if math.isfinite(near) else math.nan
 

@@ -7,13 +7,14 @@ import math
 
 import numpy as np
 import pytest
-from brooks.viewer import actions, panel, scene, text
+from brooks.viewer import panel, scene, text
 from brooks.viewer.app import cli
 from brooks.viewer.state import RobotState, Service, Snapshot
 from PIL import Image
 
+from brooks import mapimage
 from brooks.mapfile import parse_map
-from brooks.messages import ArbiterStatus, BehaviourStatus, Clock, Command
+from brooks.messages import ArbiterStatus, BehaviourStatus, Clock, Command, WorldInfo
 
 
 def test_segments_and_circle_shapes():
@@ -94,21 +95,36 @@ def test_clock_text():
     assert "reset at" not in shown and "ignored" not in shown
 
 
-def test_map_file_round_trips_through_the_map_parser():
-    text = actions.map_file("m", [1.0, 2.0, -0.5, 0.25], [0.0, 0.0, 3.0, 0.0]).decode()
-    data = parse_map(text)
-    assert data.points == [(1.0, 2.0), (-0.5, 0.25)]
+def mapped_snapshot() -> Snapshot:
+    """A snapshot whose r0 holds two map points (a third arrived after it was taken) and a line,
+    in a world with one true wall."""
+    r = RobotState("r0", points=[1.0, 2.0, -0.5, 0.25, 9.0, 9.0], lines=[0.0, 0.0, 3.0, 0.0])
+    r.n_points = 4
+    world = WorldInfo(
+        name="w", walls=[0.0, -1.0, 3.0, -1.0], points=[], robots=["r0"], dt=0.1, mode="realtime"
+    )
+    return Snapshot(world, None, {"r0": r}, 0)
+
+
+def test_map_download_round_trips_through_the_map_parser():
+    filename, content, n = panel.map_download(mapped_snapshot(), "r0", "map")
+    assert filename == "w-r0.map" and n == 2
+    data = parse_map(content.decode())
+    assert data.points == [(1.0, 2.0), (-0.5, 0.25)]  # only what the snapshot held
     assert data.lines == [(0.0, 0.0, 3.0, 0.0)]
+    assert panel.map_download(mapped_snapshot(), "r9", "map") is None
 
 
-def test_render_png_draws_points_in_black_on_white():
-    png = actions.render_png([0.0, 0.0, 2.0, 1.0], [], scale=50.0)
-    img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB"))
-    assert img.shape[1] == int((2.0 + 1.0) * 50) + 1  # x extent plus two 0.5 m margins
-    black = (img.sum(axis=2) == 0).sum()
-    assert black >= 2 * 9  # two 3x3 dots
-    assert (img[0, 0] == 255).all()
-    assert actions.render_png([], [])  # empty map: still a PNG
+def test_map_download_png_is_the_core_picture_over_the_true_walls():
+    filename, content, n = panel.map_download(mapped_snapshot(), "r0", "png")
+    assert filename == "w-r0.png" and n == 2
+    img = np.asarray(Image.open(io.BytesIO(content)).convert("RGB"))
+    assert (img.sum(axis=2) == 0).sum() >= 2 * 9  # two 3x3 black dots
+    assert (np.abs(img.astype(int) - mapimage.WALL).max(axis=2) == 0).any()  # the true wall
+    assert (np.abs(img.astype(int) - mapimage.LINE).max(axis=2) == 0).any()  # the map line
+    empty = Snapshot(None, None, {"r0": RobotState("r0")}, 0)
+    name, png, n = panel.map_download(empty, "r0", "png")  # empty map: still a PNG
+    assert name == "map-r0.png" and n == 0 and Image.open(io.BytesIO(png)).format == "PNG"
 
 
 @pytest.mark.parametrize(
