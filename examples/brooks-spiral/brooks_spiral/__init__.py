@@ -21,10 +21,10 @@ class Spiral(Behaviour):
 
     def __init__(
         self,
-        speed: float = 0.2,
-        start_radius: float = 0.3,
-        growth: float = 0.02,
-        max_radius: float = 5.0,
+        speed: float = 0.2,  # m/s
+        start_radius: float = 0.3,  # m
+        growth: float = 0.02,  # m of radius per s
+        max_radius: float = 5.0,  # m
         **base,
     ):
         super().__init__(**base)
@@ -35,11 +35,13 @@ class Spiral(Behaviour):
         self.t0: float | None = None
 
     def initialise(self) -> None:
+        """A new run: the spiral starts again from ``start_radius``."""
         super().initialise()
         self.t0 = None
         self.state = "SPIRAL"
 
     def update(self, obs: Observation) -> Wish | None:
+        """``speed`` m/s at ``speed / radius`` rad/s; None once the radius passes the maximum."""
         if self.t0 is None:
             self.t0 = obs.t
         radius = self.start_radius + self.growth * (obs.t - self.t0)
