@@ -47,18 +47,24 @@ MAX_WAITING = 1000
 """Sweeps kept waiting for odometry at most (the oldest goes first): 16 ranges each, < 1 MB."""
 
 
+GRID_CONE_DEG = 30.0
+"""degrees, the default beam width of the grid's sonar model (``--grid-cone``)."""
+
+
 @dataclass
 class MapperOptions:
+    """What ``brooks mapper``'s flags set (the flags' defaults are these)."""
+
     robot: str = "r0"
     batch: int = 5  # points per MapPoints batch
     every: int = 2  # use every n-th sonar sweep
     max_range: float = 5.0  # m, echoes at or beyond this are no points
     line_every: int = 10  # ticks between MapLines publications (when lines changed)
-    midpoint: bool = False  # midpoint-heading dead reckoning instead of the seed's formula
-    seed: int = 0  # RANSAC seed
-    grid: bool = True  # points through the cone-model occupancy grid (False: the seed's points)
+    midpoint: bool = False  # midpoint-heading dead reckoning instead of the report's formula
+    seed: int = 0  # random seed of RANSAC
+    grid: bool = True  # points through the cone-model occupancy grid (False: the report's points)
     grid_res: float = 0.05  # m, grid cell size
-    grid_cone: float = math.radians(30.0)  # rad, beam width of the grid's sensor model
+    grid_cone: float = math.radians(GRID_CONE_DEG)  # rad, beam width of the grid's sensor model
 
 
 class Mapper:
@@ -222,6 +228,7 @@ class Mapper:
 
     @property
     def resyncs(self) -> int:
+        """Jumps in the encoders that dead reckoning followed (re-anchorings)."""
         return self.odo.resyncs
 
     # --- output ------------------------------------------------------------------------------

@@ -1,4 +1,4 @@
-"""Dead reckoning from cumulative wheel-encoder ticks (the seed's Figure 8), independent of the
+"""Dead reckoning from cumulative wheel-encoder ticks (the report's Figure 8), independent of the
 simulator's own odometry.
 
 With ``T1`` the right and ``T2`` the left wheel's tick increments since the last update, ``T_R``
@@ -8,7 +8,7 @@ ticks per revolution, wheel radius ``r_w`` and wheelbase ``L`` (all SI):
     d_x     = cos(theta) (T1 + T2) pi r_w / T_R
     d_y     = sin(theta) (T1 + T2) pi r_w / T_R
 
-The seed uses the heading *before* the step (``midpoint=False``, the default). ``midpoint=True``
+The report uses the heading *before* the step (``midpoint=False``, the default). ``midpoint=True``
 uses ``theta + d_theta / 2`` instead, which is exact for a constant-curvature step up to second
 order; at 10 Hz and PeopleBot speeds the two differ by well under a millimetre per step.
 """
@@ -17,10 +17,7 @@ from __future__ import annotations
 
 import math
 
-
-def wrap(angle: float) -> float:
-    """Wrap an angle to [-pi, pi), rad."""
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+from brooks.geometry import wrap
 
 
 class DeadReckoner:
@@ -67,6 +64,7 @@ class DeadReckoner:
 
     @property
     def pose(self) -> tuple[float, float, float]:
+        """(x m, y m, theta rad), world frame."""
         return self.x, self.y, self.theta
 
     def update(self, left_ticks: int, right_ticks: int) -> tuple[float, float, float]:

@@ -70,6 +70,7 @@ class OccupancyGrid:
 
     @property
     def shape(self) -> tuple[int, int]:
+        """(rows, columns) of cells: y then x."""
         return self.logodds.shape
 
     def update(self, origins, headings, ranges, max_range: float) -> None:

@@ -44,6 +44,7 @@ class Extent:
 
     @property
     def bounds(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        """((min x, min y), (max x, max y)), m."""
         return self.lo, self.hi
 
     def contains(self, xy) -> np.ndarray:

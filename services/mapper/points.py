@@ -1,10 +1,10 @@
-"""Sonar echoes to world points (the seed's Figure 9) and the seed's batching of them.
+"""Sonar echoes to world points (the report's Figure 9) and the report's batching of them.
 
-The seed computes ``x_s = cos(theta_s) (D + R)``, ``y_s = sin(theta_s) (D + R)``: that assumes every
-transducer sits on a circle of radius R facing outwards. The PeopleBot ring does not (its
+The report computes ``x_s = cos(theta_s) (D + R)``, ``y_s = sin(theta_s) (D + R)``: that assumes
+every transducer sits on a circle of radius R facing outwards. The PeopleBot ring does not (its
 transducers are 69-255 mm ahead of or behind the centre), so we use each transducer's own pose
-``(sx, sy, hs)`` from RobotInfo instead: ``x_s = sx + cos(hs) D``, ``y_s = sy + sin(hs) D``; then,
-as in the seed, rotate by the robot heading and translate by its position.
+``(sx, sy, hs)`` from RobotInfo instead: ``x_s = sx + cos(hs) D``, ``y_s = sy + sin(hs) D``;
+then, as in the report, rotate by the robot heading and translate by its position.
 """
 
 from __future__ import annotations
@@ -15,7 +15,8 @@ from collections import deque
 import numpy as np
 
 SECTOR = math.radians(30.0)
-"""Echoes are visited sector by sector (30 degree sectors of transducer heading), as in the seed."""
+"""Echoes are visited sector by sector (30 degree sectors of transducer heading), as in the
+report."""
 
 
 def echo_points(pose, sonar_x, sonar_y, sonar_heading, ranges, max_range: float):

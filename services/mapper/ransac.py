@@ -44,6 +44,7 @@ class Line:
 
     @classmethod
     def from_points(cls, pts: np.ndarray) -> Line:
+        """The line fitted to points (N, 2), m, spanning them."""
         line = cls()
         line.absorb(pts)
         return line
@@ -85,6 +86,7 @@ class Line:
         self.dx, self.dy = math.cos(a), math.sin(a)
 
     def along(self, pts: np.ndarray) -> np.ndarray:
+        """Each point's (N, 2) position along the line from its centroid, m."""
         return (pts[:, 0] - self.cx) * self.dx + (pts[:, 1] - self.cy) * self.dy
 
     def endpoints(self) -> np.ndarray:
@@ -100,6 +102,7 @@ class Line:
 
     @property
     def length(self) -> float:
+        """Extent along the line, m."""
         return self.t1 - self.t0
 
 
@@ -157,10 +160,6 @@ class LineMap:
     def xy(self) -> np.ndarray:
         """Every point added so far, (N, 2) m."""
         return self._xy[: self._count]
-
-    @property
-    def pool_size(self) -> int:
-        return len(self._pool) + self._pool_new
 
     def segments(self) -> np.ndarray:
         """The lines as (L, 4) ``[x1, y1, x2, y2]`` rows, m."""

@@ -178,6 +178,7 @@ class MapStore:
         return True
 
     def close(self) -> None:
+        """Close the file (every record is flushed already); appends after it are dropped."""
         if self.file is not None:
             try:
                 self.file.close()

@@ -44,13 +44,13 @@ def test_quarter_arc_matches_the_circle(midpoint, tol):
     assert y == pytest.approx(1.0, abs=tol)
 
 
-def test_seed_formula_uses_the_heading_before_the_step():
-    # one step that turns a quarter and travels 1000 ticks' worth: the seed moves along the old
-    # heading (+x); the midpoint variant along the mean heading (+45 deg)
+def test_report_formula_uses_the_heading_before_the_step():
+    # one step that turns a quarter and travels 1000 ticks' worth: the report's formula moves
+    # along the old heading (+x); the midpoint variant along the mean heading (+45 deg)
     turn = round(math.pi / 2 * L / 2 * PER_M)
     d = 1000 / PER_M
-    seed = DeadReckoner(R, L, TR)
-    x, y, _ = seed.update(-turn + 1000, turn + 1000)
+    report = DeadReckoner(R, L, TR)
+    x, y, _ = report.update(-turn + 1000, turn + 1000)
     assert (x, y) == (pytest.approx(d, rel=1e-9), pytest.approx(0.0, abs=1e-12))
     mid = DeadReckoner(R, L, TR, midpoint=True)
     x, y, _ = mid.update(-turn + 1000, turn + 1000)

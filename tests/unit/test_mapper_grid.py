@@ -69,7 +69,7 @@ def test_crossing_arcs_put_an_oblique_echo_on_the_wall():
     for x in np.arange(-1.0, 1.01, 0.1):
         beam(g, x, 0.0, math.pi / 2, 1.0)  # square on to the wall: echo at 1 m
     head, d = math.pi / 2 - math.radians(20.0), 1.0 / math.cos(math.radians(5.0))
-    assert 1.0 - d * math.sin(head) > 0.05  # the seed's point, on the axis
+    assert 1.0 - d * math.sin(head) > 0.05  # the report's point, on the axis
     pts, lo = g.refine([(0.0, 0.0)], [head], [d])
     assert lo[0] > 1.0
     assert abs(pts[0, 1] - 1.0) < g.band  # on the wall, within the arc band (0.75 cells)
