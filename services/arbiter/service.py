@@ -16,9 +16,7 @@ behaviour name, another robot, an old epoch, an implausible tick) are counted by
 
 from __future__ import annotations
 
-import argparse
 import logging
-import signal
 import sys
 import threading
 import time
@@ -26,21 +24,24 @@ from dataclasses import dataclass
 
 from brooks.services.arbiter.book import MAX_BEHAVIOURS, Arbiter, Verdict
 
-from brooks import bus as zbus
+from brooks import bus, node
 from brooks.keys import check_chunk, last_chunk
-from brooks.logs import clip, setup_logging
+from brooks.logs import clip
 from brooks.messages import Desire, Sonar, WorldInfo
 from brooks.ticks import NEW, OK
 
-__all__ = ["Arbiter", "ArbiterOptions", "Desk", "Verdict", "cli", "default_deadline", "main"]
+__all__ = ["Arbiter", "ArbiterNode", "ArbiterOptions", "Verdict", "cli", "default_deadline", "main"]
 
 log = logging.getLogger("brooks.arbiter")
 
 LOCKSTEP_DEADLINE_S = 1.0
+"""s wall: how long a lock-step tick waits for its desires by default."""
 
 
 @dataclass
 class ArbiterOptions:
+    """The service's settings; the CLI flags map one to one."""
+
     robot: str = "r0"
     deadline: float | None = None  # s wall; None: 1.0 in lock-step, dt / 2 in real time
     require: tuple[str, ...] = ()  # behaviours without which the robot is stopped
@@ -51,7 +52,7 @@ def default_deadline(world: WorldInfo) -> float:
     return LOCKSTEP_DEADLINE_S if world.mode == "lockstep" else world.dt / 2.0
 
 
-class Desk:
+class ArbiterNode:
     """The Zenoh side of an ``Arbiter``: files each message and publishes what is due at once.
 
     Called on Zenoh's thread (``Inbox`` ``on_message``), so the command leaves as the last desire
@@ -59,7 +60,7 @@ class Desk:
     deadlines and liveliness changes. The lock serialises the two and keeps commands in order.
     """
 
-    def __init__(self, live: zbus.Liveliness, reject=None):
+    def __init__(self, live: bus.Liveliness, reject=None):
         self.live = live
         self.reject = reject  # (key, reason) -> None: counts a refused message (Inbox.reject)
         self.arb: Arbiter | None = None
@@ -68,10 +69,12 @@ class Desk:
         self.status_errors = 0
 
     def start(self, arb: Arbiter, cmd_pub, status_pub) -> None:
+        """Begin arbitrating with ``arb``, publishing commands and status on these publishers."""
         with self.lock:
             self.arb, self.pubs = arb, (cmd_pub, status_pub)
 
     def close(self) -> None:
+        """Stop: messages that arrive from now on are ignored, nothing more is published."""
         with self.lock:
             self.arb = None
 
@@ -95,64 +98,64 @@ class Desk:
             self._publish_due()
 
     def _reject(self, key: str, reason: str) -> None:
+        """Count a refused message through ``reject`` (the Inbox's counter), if there is one."""
         if self.reject is not None:
             self.reject(key, reason)
 
     def tick(self) -> None:
+        """Publish whatever is due now (deadlines passed, behaviours gone); the main thread's."""
         with self.lock:
             if self.arb is not None:
                 self._publish_due()
 
     def _publish_due(self) -> None:
         for verdict in self.arb.due(time.monotonic(), self.live.names):
-            zbus.put(self.pubs[0], verdict.cmd)
+            bus.put(self.pubs[0], verdict.cmd)
             try:
-                zbus.put(self.pubs[1], verdict.status())
+                bus.put(self.pubs[1], verdict.status())
             except Exception as exc:  # the status is information: it must not stop control
                 self.status_errors += 1
                 if self.status_errors <= 10 or self.status_errors % 100 == 0:
                     log.warning("status of tick %d not sent: %s", verdict.cmd.tick, clip(exc))
 
 
-def main(bus: zbus.BusConfig, options: ArbiterOptions, stop: threading.Event | None = None) -> int:
+def main(
+    bus_cfg: bus.BusConfig, options: ArbiterOptions, stop: threading.Event | None = None
+) -> int:
     """Arbitrate for one robot until ``stop`` is set."""
     stop = stop or threading.Event()
-    keys, robot = bus.keys, options.robot
-    with zbus.open_session(bus) as session:
-        live = zbus.Liveliness(session, keys.alive_behaviours(robot))
-        desk = Desk(live)
-        inbox = zbus.Inbox((Sonar, Desire), name=f"arbiter.{robot}", on_message=desk)
-        desk.reject = inbox.reject
+    keys, robot = bus_cfg.keys, options.robot
+    with bus.open_session(bus_cfg) as session:
+        live = bus.Liveliness(session, keys.alive_behaviours(robot))
+        arb_node = ArbiterNode(live)
+        inbox = bus.Inbox((Sonar, Desire), name=f"arbiter.{robot}", on_message=arb_node)
+        arb_node.reject = inbox.reject
         subs = [
             session.declare_subscriber(keys.sonar(robot), inbox),
             session.declare_subscriber(keys.desires(robot), inbox),
         ]
-        world = zbus.fetch_until(session, keys.world(), WorldInfo, stop)
+        world = bus.fetch_until(session, keys.world(), WorldInfo, stop)
         if world is None:
             return 0
         deadline = options.deadline if options.deadline is not None else default_deadline(world)
-        desk.start(
+        arb_node.start(
             Arbiter(robot, deadline, options.require),
-            zbus.publisher(session, keys.cmd(robot)),
-            zbus.publisher(session, keys.arbiter_status(robot)),
+            bus.publisher(session, keys.cmd(robot)),
+            bus.publisher(session, keys.arbiter_status(robot)),
         )
-        tokens = [
-            session.liveliness().declare_token(keys.alive(f"arbiter.{robot}")),
-            session.liveliness().declare_token(keys.alive_controller(robot, "arbiter")),
-        ]
-        log.info(
-            "arbiter for %s live (%s, dt %.3f s, deadline %.3f s, required: %s)",
-            robot,
-            world.mode,
-            world.dt,
-            deadline,
-            ", ".join(options.require) or "none",
-        )
-        while not stop.wait(0.01):
-            desk.tick()
-        desk.close()
-        for tok in tokens:
-            tok.undeclare()
+        alive = (keys.alive(f"arbiter.{robot}"), keys.alive_controller(robot, "arbiter"))
+        with node.tokens(session, *alive):
+            log.info(
+                "arbiter for %s live (%s, dt %.3f s, deadline %.3f s, required: %s)",
+                robot,
+                world.mode,
+                world.dt,
+                deadline,
+                ", ".join(options.require) or "none",
+            )
+            while not stop.wait(0.01):
+                arb_node.tick()
+            arb_node.close()
         live.undeclare()
         for sub in subs:
             sub.undeclare()
@@ -162,15 +165,13 @@ def main(bus: zbus.BusConfig, options: ArbiterOptions, stop: threading.Event | N
 def cli(argv: list[str]) -> int:
     """``brooks arbiter [--robot r0] [--deadline S] [--require NAME[,NAME...]]``; bad flags
     exit 2."""
-    parser = argparse.ArgumentParser(
-        prog="brooks arbiter", description="resolve the behaviours' desires into commands"
-    )
+    parser = node.parser("brooks arbiter", "resolve the behaviours' desires into commands")
     parser.add_argument("--robot", default="r0")
     parser.add_argument(
         "--deadline",
-        type=float,
+        type=node.number(float, 0.0, 60.0, open_low=True),
         default=None,
-        help="s wall per tick (default 1.0 lock-step, dt/2 real time)",
+        help="s wall per tick, in (0, 60] (default 1.0 lock-step, dt/2 real time)",
     )
     parser.add_argument(
         "--require",
@@ -180,10 +181,8 @@ def cli(argv: list[str]) -> int:
         help="behaviours the robot must not drive without: while one is not live or has not "
         "answered a tick by its deadline, that tick's command is a stop (repeatable)",
     )
-    parser.add_argument("--log-level", default="INFO")
-    zbus.add_bus_args(parser)
     args = parser.parse_args(argv)
-    bus = zbus.bus_from_args(args, parser)
+    bus_cfg = bus.bus_from_args(args, parser)
     require = tuple(dict.fromkeys(n for item in args.require for n in item.split(",") if n))
     try:
         check_chunk(args.robot, "robot")
@@ -193,14 +192,8 @@ def cli(argv: list[str]) -> int:
         parser.error(str(exc))
     if len(require) > MAX_BEHAVIOURS:
         parser.error(f"--require: at most {MAX_BEHAVIOURS} names")
-    if args.deadline is not None and not 0.0 < args.deadline <= 60.0:
-        parser.error("--deadline must be in (0, 60] s")
-    setup_logging(args.log_level)
-    stop = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    signal.signal(signal.SIGINT, lambda *_: stop.set())
     options = ArbiterOptions(robot=args.robot, deadline=args.deadline, require=require)
-    return main(bus, options, stop)
+    return node.run(args, main, bus_cfg, options)
 
 
 if __name__ == "__main__":
