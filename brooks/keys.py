@@ -44,12 +44,15 @@ class Keys:
 
     # per robot, published by the simulator
     def sonar(self, robot: str) -> str:
+        """Published (simulator) each tick: the robot's Sonar."""
         return f"{self.ns}/{robot}/sonar"
 
     def odom(self, robot: str) -> str:
+        """Published (simulator) each tick: the robot's Odom."""
         return f"{self.ns}/{robot}/odom"
 
     def truth(self, robot: str) -> str:
+        """Published (simulator) each tick: the robot's Truth (ground truth)."""
         return f"{self.ns}/{robot}/truth"
 
     def robot_info(self, robot: str) -> str:
@@ -58,25 +61,32 @@ class Keys:
 
     # per robot, control
     def cmd(self, robot: str) -> str:
+        """Published (arbiter): the robot's Command; the simulator takes ``<ns>/*/cmd``."""
         return f"{self.ns}/{robot}/cmd"
 
     def desire(self, robot: str, name: str) -> str:
+        """Published (behaviour ``name``): its Desire for this tick."""
         return f"{self.ns}/{robot}/desire/{name}"
 
     def desires(self, robot: str) -> str:
+        """Every behaviour's desire key of the robot (the arbiter subscribes)."""
         return f"{self.ns}/{robot}/desire/*"
 
     def arbiter_status(self, robot: str) -> str:
+        """Published (arbiter) each tick: its ArbiterStatus."""
         return f"{self.ns}/{robot}/arbiter/status"
 
     # per robot, mapping
     def map_pose(self, robot: str) -> str:
+        """Published (mapper): the robot's corrected Pose."""
         return f"{self.ns}/{robot}/map/pose"
 
     def map_points(self, robot: str) -> str:
+        """Published (mapper): new MapPoints."""
         return f"{self.ns}/{robot}/map/points"
 
     def map_lines(self, robot: str) -> str:
+        """Published (mapper): MapLines fitted so far."""
         return f"{self.ns}/{robot}/map/lines"
 
     def map_snapshot(self, robot: str) -> str:
@@ -89,6 +99,7 @@ class Keys:
         return f"{self.ns}/world"
 
     def clock(self) -> str:
+        """Published (simulator) each tick and on pause or resume: the Clock."""
         return f"{self.ns}/clock"
 
     def sim_control(self) -> str:
@@ -105,6 +116,7 @@ class Keys:
         return f"{self.ns}/alive/{process}"
 
     def alive_all(self) -> str:
+        """Every process's liveliness token."""
         return f"{self.ns}/alive/*"
 
     def alive_behaviour(self, robot: str, name: str) -> str:
@@ -112,6 +124,7 @@ class Keys:
         return f"{self.ns}/{robot}/alive/behaviour/{name}"
 
     def alive_behaviours(self, robot: str) -> str:
+        """Every live behaviour of the robot (the arbiter watches these)."""
         return f"{self.ns}/{robot}/alive/behaviour/*"
 
     def alive_controller(self, robot: str, name: str) -> str:
@@ -120,6 +133,7 @@ class Keys:
         return f"{self.ns}/{robot}/alive/controller/{name}"
 
     def alive_controllers(self, robot: str) -> str:
+        """Every live controller of the robot (the lock-step simulator watches)."""
         return f"{self.ns}/{robot}/alive/controller/*"
 
 

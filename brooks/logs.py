@@ -8,6 +8,7 @@ CLIP = 200
 
 
 def setup_logging(level: str = "INFO") -> None:
+    """Log at ``level`` (DEBUG, INFO, WARNING or ERROR; unknown: INFO) to stderr."""
     logging.basicConfig(
         level=getattr(logging, level.upper(), logging.INFO),
         format="%(asctime)s %(levelname)s %(name)s: %(message)s",

@@ -72,9 +72,11 @@ class Child:
 
     @property
     def pid(self) -> int:
+        """The child's process id."""
         return self.proc.pid
 
     def alive(self) -> bool:
+        """True until the child has exited."""
         return self.proc.poll() is None
 
     def stopped(self) -> bool:
@@ -103,6 +105,7 @@ class Child:
             self.proc.wait(5)
 
     def log_text(self) -> str:
+        """All the child wrote so far (stdout and stderr), or "" if its log is unreadable."""
         if not self._log.closed:
             self._log.flush()
         try:

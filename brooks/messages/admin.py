@@ -55,6 +55,8 @@ class SupervisorRequest:
 
 @message
 class SupervisorReply:
+    """The supervisor's answer: ok, a message and, for ``list``, every service's row."""
+
     ok: bool
     message: str = ""
     services: list[ServiceInfo] | None = None

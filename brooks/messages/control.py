@@ -30,6 +30,7 @@ class Command:
     epoch: int = 0  # the run mark of the sensor tick it answers; another epoch's is ignored
 
     def validate(self):
+        """Refuse heading with rot_vel, and speeds or turns beyond the ABSURD limits."""
         if self.heading is not None and self.rot_vel is not None:
             raise DecodeError("heading and rot_vel exclude each other")
         if abs(self.v) > ABSURD_VEL:
@@ -48,6 +49,7 @@ class Channel:
     strength: float = 1.0
 
     def validate(self):
+        """Refuse a strength outside [0, 1]."""
         if not 0.0 <= self.strength <= 1.0:
             raise DecodeError(f"strength {self.strength} outside [0, 1]")
 
@@ -75,6 +77,7 @@ class Desire:
     epoch: int = 0  # the run mark of the sensor tick it answers
 
     def validate(self):
+        """Refuse long names or states, and channels no Command could carry."""
         if len(self.name) > MAX_NAME or len(self.state) > MAX_NAME:
             raise DecodeError(f"name or state longer than {MAX_NAME} characters")
         for name, limit in _CHANNEL_LIMITS:
@@ -84,6 +87,7 @@ class Desire:
 
     @property
     def has_opinion(self) -> bool:
+        """Does any channel say something (all None: "no opinion")?"""
         return any(
             c is not None
             for c in (

@@ -30,6 +30,7 @@ class MapPoints:
     epoch: int = 0
 
     def validate(self):
+        """Refuse an odd number of coordinates."""
         if len(self.xy) % 2:
             raise DecodeError("xy: odd number of coordinates")
 
@@ -47,6 +48,7 @@ class MapLines:
     MAX_BYTES = 8 << 20
 
     def validate(self):
+        """Refuse a list that is not whole lines (4 numbers each)."""
         if len(self.lines) % 4:
             raise DecodeError("lines: length is not a multiple of 4")
 
@@ -65,5 +67,6 @@ class MapSnapshot:
     MAX_BYTES = 8 << 20  # the transport's limit (brooks.bus.MAX_MESSAGE) less headroom
 
     def validate(self):
+        """Refuse points or lines that are not whole (2 and 4 numbers each)."""
         if len(self.xy) % 2 or len(self.lines) % 4:
             raise DecodeError("xy or lines: wrong length")

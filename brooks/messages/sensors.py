@@ -23,6 +23,8 @@ class Sonar:
     epoch: int = 0  # the simulator's run mark (docs/protocol.md, "Run epochs")
 
     def validate(self):
+        """Refuse a max_range outside (0, MAX_RANGE] m, 0 or over 64 readings, or one
+        outside [0, max_range]."""
         if not 0.0 < self.max_range <= MAX_RANGE:
             raise DecodeError(f"max_range: {self.max_range} m outside (0, {MAX_RANGE}]")
         if not 1 <= len(self.ranges) <= 64:

@@ -26,6 +26,7 @@ class RobotInfo:
     start_theta: float  # rad
 
     def validate(self):
+        """Refuse sonar pose lists of different lengths."""
         n = len(self.sonar_x)
         if len(self.sonar_y) != n or len(self.sonar_heading) != n:
             raise DecodeError("sonar_x, sonar_y and sonar_heading differ in length")
@@ -45,6 +46,7 @@ class WorldInfo:
     MAX_BYTES = 8 << 20  # the transport's limit (brooks.bus.MAX_MESSAGE) less headroom
 
     def validate(self):
+        """Refuse walls or points that are not whole (4 and 2 numbers each)."""
         if len(self.walls) % 4 or len(self.points) % 2:
             raise DecodeError("walls or points: wrong length")
 
