@@ -46,17 +46,10 @@ def test_hostile_messages_are_refused_or_bounded_and_the_live_run_still_shows(ro
     keys = router.keys
     ns = keys.ns
     world = WorldInfo(name="w", walls=[], points=[], robots=["r0"], dt=0.1, mode="realtime")
+    # 150 stalled behaviours with 200-character names (name, kind, impl, pid, state, restarts,
+    # uptime s)
     big_table = [
-        ServiceInfo(
-            name="s" * 200 + str(i),
-            kind="behaviour",
-            impl="x",
-            pid=1,
-            state="stalled",
-            restarts=0,
-            uptime_s=1.0,
-        )
-        for i in range(150)
+        ServiceInfo(f"{'s' * 200}{i}", "behaviour", "x", 1, "stalled", 0, 1.0) for i in range(150)
     ]
     served = [
         bus.serve(client, keys.world(), lambda _r: world),

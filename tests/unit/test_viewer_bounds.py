@@ -120,28 +120,24 @@ def test_map_points_stop_at_the_budget(monkeypatch):
     assert s.snapshot().robots["r0"].n_points == 20
 
 
+def service(name: str, kind: str, pid: int, state: str, restarts: int = 0) -> ServiceInfo:
+    """A supervisor row running implementation ``name``, up for 1 s."""
+    return ServiceInfo(
+        name=name, kind=kind, impl=name, pid=pid, state=state, restarts=restarts, uptime_s=1.0
+    )
+
+
 def test_supervisor_rows_are_bounded_and_clipped_and_the_panel_names_what_is_not_running():
     s = st.StackState()
-    rows = [
-        ServiceInfo(
-            name=f"{'n' * 3000}{i}",
-            kind="behaviour",
-            impl="x",
-            pid=1,
-            state="running",
-            restarts=0,
-            uptime_s=1.0,
-        )
-        for i in range(1000)
-    ]
+    rows = [service(f"{'n' * 3000}{i}", "behaviour", 1, "running") for i in range(1000)]
     s.apply("k", SupervisorReply(ok=True, services=rows))
     snap = s.snapshot()
     assert len(snap.services) == st.MAX_SERVICES
     assert max(len(x.name) for x in snap.services) <= st.NAME_LEN
     assert text.health_text(snap) == f"**services**: all {st.MAX_SERVICES} running"
     table = [
-        ServiceInfo(name=n, kind=k, impl=n, pid=p, state=state, restarts=rs, uptime_s=1.0)
-        for n, k, p, state, rs in (
+        service(*row)
+        for row in (
             ("sim", "sim", 10, "running", 0),
             ("avoid", "behaviour", 11, "stalled", 0),
             ("follow", "behaviour", 12, "silent", 0),

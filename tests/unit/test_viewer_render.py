@@ -46,6 +46,15 @@ def test_view_height_fits_the_walls():
     assert half_view >= 5.0
 
 
+ROW_KEYS = ("priority", "state", "alive", "answered", "active", "suppressed", "required")
+
+
+def row(priority: int, state: str, alive: bool, active: bool = False, required=False) -> dict:
+    """A RobotState behaviour row: answered when alive, never suppressed."""
+    values = (priority, state, alive, alive, active, False, required)
+    return dict(zip(ROW_KEYS, values, strict=True))
+
+
 def test_behaviour_text_shows_winner_table_and_dead_rows():
     r = RobotState("r0")
     rows = [
@@ -68,17 +77,8 @@ def test_behaviour_text_shows_winner_table_and_dead_rows():
         cmd=Command(robot="r0", tick=7, t=0.7, v=0.025, heading=2.356),
     )
     r.behaviours = {
-        "avoid": dict(
-            priority=70, state="TURN_LEFT", alive=True, answered=True, active=True, suppressed=False
-        ),
-        "wander": dict(
-            priority=50,
-            state="FORWARD",
-            alive=False,
-            answered=False,
-            active=False,
-            suppressed=False,
-        ),
+        "avoid": row(70, "TURN_LEFT", alive=True, active=True),
+        "wander": row(50, "FORWARD", alive=False),
     }
     shown = text.behaviour_text(r)
     assert "winner: avoid" in shown
@@ -170,17 +170,7 @@ def test_missing_required_behaviour_and_a_silent_arbiter_are_said_in_the_panel()
         epoch=9,
         missing=["avoid"],
     )
-    r.behaviours = {
-        "avoid": dict(
-            priority=70,
-            state="S",
-            alive=False,
-            answered=False,
-            active=False,
-            suppressed=False,
-            required=True,
-        )
-    }
+    r.behaviours = {"avoid": row(70, "S", alive=False, required=True)}
     now = Clock(tick=71, t=7.1, mode="realtime", speed=1.0, paused=False, epoch=9)
     shown = text.behaviour_text(r, now)
     assert "**STOP: required behaviour missing: avoid**" in shown

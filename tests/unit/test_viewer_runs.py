@@ -9,13 +9,11 @@ import time
 
 from brooks.viewer import text
 from brooks.viewer.state import StackState
-from conftest import clock_at, truth_at
+from conftest import clock_at, status_at, truth_at
 
 from brooks.messages import (
     ArbiterStatus,
-    BehaviourStatus,
     Clock,
-    Command,
     MapLines,
     MapPoints,
     Pose,
@@ -40,16 +38,7 @@ def sonar(tick: int, epoch: int) -> Sonar:
 
 
 def status(tick: int, epoch: int, winner: str = "follow", v: float = 0.3) -> ArbiterStatus:
-    rows = [
-        BehaviourStatus(
-            name=n, priority=p, state="S", alive=True, answered=True, active=True, suppressed=False
-        )
-        for n, p in (("avoid", 70), ("follow", 60), ("wander", 50))
-    ]
-    cmd = Command(robot="r0", tick=tick, t=tick * 0.1, v=v, rot_vel=0.1, epoch=epoch)
-    return ArbiterStatus(
-        robot="r0", tick=tick, t=tick * 0.1, winner=winner, behaviours=rows, cmd=cmd, epoch=epoch
-    )
+    return status_at(tick, (("avoid", 70), ("follow", 60), ("wander", 50)), epoch, winner, v)
 
 
 def run(s: StackState, epoch: int, ticks: range) -> None:
