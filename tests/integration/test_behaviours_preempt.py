@@ -1,0 +1,67 @@
+"""A running behaviour service is told when a higher priority takes the control it had.
+
+sim (lock-step, the arena, seed 1) + cruise (priority 10, always an opinion) + avoid (70) +
+arbiter over the real router. Cruise drives straight on until something is near; then avoid
+wins, and the cruise service must log "cruise: pre-empted by avoid at tick K" for the first tick
+K avoid won after a tick cruise won. Avoid, which only ever yields, is never pre-empted.
+"""
+
+from __future__ import annotations
+
+import re
+
+import pytest
+from conftest import wait_for
+
+from brooks import bus
+from brooks.messages import ArbiterStatus, Reply, SimControl
+
+
+def first_takeover(statuses: dict[int, ArbiterStatus]) -> int | None:
+    """The first tick avoid won right after a tick cruise won (cruise still active)."""
+    ticks = sorted(statuses)
+    for prev, k in zip(ticks, ticks[1:], strict=False):
+        if statuses[prev].winner == "cruise" and statuses[k].winner == "avoid":
+            rows = {b.name: b for b in statuses[k].behaviours}
+            if rows["cruise"].active:
+                return k
+    return None
+
+
+@pytest.mark.timeout(240)
+def test_a_running_behaviour_logs_its_preemption(services, router, client):
+    keys = router.keys
+    statuses: dict[int, ArbiterStatus] = {}
+    inbox = bus.Inbox(ArbiterStatus, name="test")
+    sub = client.declare_subscriber(keys.arbiter_status("r0"), inbox)
+    services.start("sim", "sim", "--mode", "lockstep", "--map", "arena", "--seed", "1")
+    kids = {n: services.start(n, "behaviour", n) for n in ("cruise", "avoid")}
+    services.start("arbiter", "arbiter")
+    wait_for(
+        lambda: bus.alive_names(client, keys.alive_behaviours("r0")) >= {"avoid", "cruise"},
+        timeout=60,
+        what="behaviour tokens",
+    )
+    wait_for(
+        lambda: "arbiter" in bus.alive_names(client, keys.alive_controllers("r0")),
+        timeout=60,
+        what="arbiter token",
+    )
+    [reply] = bus.request(client, keys.sim_control(), SimControl(op="resume"), Reply)
+    assert reply.ok
+
+    def takeover():
+        for _key, msg in inbox.drain():
+            statuses[msg.tick] = msg
+        return first_takeover(statuses)
+
+    tick = wait_for(takeover, timeout=150, what="avoid taking over from cruise")
+    line = f"cruise: pre-empted by avoid at tick {tick}"
+    wait_for(lambda: line in kids["cruise"].log_text(), timeout=30, what=repr(line))
+    assert "pre-empted" not in kids["avoid"].log_text()
+    # once per spell of control: each line follows a tick cruise won
+    log = kids["cruise"].log_text()
+    told = [int(k) for k in re.findall(r"pre-empted by avoid at tick (\d+)", log)]
+    assert tick in told
+    assert all(statuses[k - 1].winner == "cruise" for k in told if k - 1 in statuses)
+    sub.undeclare()
