@@ -5,19 +5,21 @@ decision object (in the spirit of py_trees): it never touches Zenoh. The runner
 (``brooks.services.behaviours.runner``) or the in-process loop (``brooks.launch.inprocess``)
 feeds it observations and turns its wishes into ``brooks.messages.Desire``.
 
-Lifecycle, in order:
+Lifecycle, in order (as in py_trees, a behaviour is told both when the run resets and when it
+is pre-empted):
 
 1. ``__init__(**config)``: configuration only (numbers, seeds); no I/O, no robot knowledge.
 2. ``setup(info)``: once, with the robot's ``RobotInfo``, before the first tick.
-3. ``initialise()``: before the first tick of every run: the runner calls it on the first
-   message it admits and again whenever a new run epoch starts (the simulator was reset or
-   restarted; ``brooks.ticks.TickGate`` says ``NEW``). Reset all per-run state here (timers,
-   targets, odometry references): the new run's tick 0 follows at once.
+3. ``initialise()``, the reset hook: before the first tick of every run. The runner calls it
+   on the first message it admits and again whenever a new run epoch starts (the simulator was
+   reset or restarted; ``brooks.ticks.TickGate`` says ``NEW``). Reset all per-run state here
+   (timers, targets, odometry references): the new run's tick 0 follows at once.
 4. ``update(obs) -> Wish | None``: every tick; pure, must not block; ``None`` = no opinion.
-   ``preempted(by)``: before the next ``update`` when this behaviour had the control (it was
-   the arbiter's winner) and a higher priority ``by`` took it while this one still had an
-   opinion; once per spell of control. Yielding (returning None) is not pre-emption. The rule
-   is ``PreemptWatch``; the runner reads the robot's ``ArbiterStatus`` for it.
+   ``preempted(by)``, the pre-emption hook (default no-op): before the next ``update`` when
+   this behaviour had the control (it was the arbiter's winner) and a higher priority ``by``
+   took it while this one still had an opinion; once per spell of control. Yielding (returning
+   None) is not pre-emption. The rule is ``PreemptWatch``, shared by both launchers: the runner
+   feeds it the robot's ``ArbiterStatus``, the in-process loop its resolver's result.
 5. ``terminate()``: once at shutdown.
 
 ``required = True`` on a class marks a behaviour the robot must not drive without (avoid): the
