@@ -3,27 +3,26 @@
 Each service is its own ``python -m brooks ...`` process with a log file named after its row
 (``<log_dir>/<service>.log``; a name is checked before any file is named after it). A crashed
 service is restarted with exponential backoff (0.5 s doubling to 10 s, reset after 30 s of
-uptime). The ``<ns>/supervisor`` queryable takes list, kill, start, restart, swap and down;
-requests are handed to the supervisor's own thread, so no Zenoh callback ever blocks, and every
-request is answered: a bad one with ``SupervisorReply(ok=False)`` and a short reason, never an
-exception. Names must be rows of the table, or a registered behaviour on a robot of this stack.
+uptime). The ``<ns>/supervisor`` queryable takes list, kill, start, restart, swap and down
+(brooks/launch/requests.py: queued on Zenoh's thread, carried out on the supervisor's, every
+request answered). Names must be rows of the table, or a registered behaviour on a robot of
+this stack.
 """
 
 from __future__ import annotations
 
 import logging
-import queue
 import threading
 import time
-import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
 import zenoh
 
 from brooks import bus
-from brooks.codec import DecodeError, decode, encode, max_bytes
+from brooks.codec import DecodeError, decode
 from brooks.launch.ready import TokenWatch, resume_when_ready
+from brooks.launch.requests import Requests, handle
 from brooks.launch.table import (
     ServiceSpec,
     arbiter_required,
@@ -31,10 +30,10 @@ from brooks.launch.table import (
     check_name,
     check_params,
     check_registered,
-    default_priority,
     new_behaviour_spec,
-    parse_params,
     process_name,
+    row_priority,
+    started_seed,
     with_params,
 )
 from brooks.logs import clip
@@ -48,9 +47,6 @@ BACKOFF_MAX_S = 10.0
 HEALTHY_AFTER_S = 30.0
 SWAP_TIMEOUT_S = 20.0
 STOP_ORDER = ("viewer", "behaviour", "arbiter", "mapper", "sim")
-MAX_QUEUED = 64
-"""Requests waiting for the supervisor's thread; more are answered "busy" at once."""
-OPS = ("list", "kill", "start", "restart", "swap", "down")
 
 
 @dataclass
@@ -76,7 +72,7 @@ class Supervisor:
             check_name(spec.name, "service name")
         self.slots: dict[str, Slot] = {s.name: Slot(s) for s in table}
         self.robots = sorted({s.robot for s in table if s.robot}, key=_robot_order)
-        self.requests: queue.Queue = queue.Queue(MAX_QUEUED)
+        self.requests = Requests(self)
         self.stop = threading.Event()
         self.watch: TokenWatch | None = None  # set by run(); None: no ``silent`` state
         self.session: zenoh.Session | None = None  # set by run() once the stack has started
@@ -146,6 +142,7 @@ class Supervisor:
                         slot.restart_at = now + slot.backoff_s
 
     def kill(self, name: str) -> str:
+        """Stop service ``name`` and keep it stopped (no restart) until asked to start."""
         slot = self._slot(name)
         with self._lock:
             if slot.child:
@@ -183,6 +180,7 @@ class Supervisor:
         return f"{name} started" + (f" with {_show(params)}" if params else "")
 
     def restart(self, name: str) -> str:
+        """Stop service ``name`` (if it runs) and start it again at once."""
         slot = self._slot(name)
         with self._lock:
             if slot.child:
@@ -207,12 +205,8 @@ class Supervisor:
                 f"{name} is required by {robot}'s arbiter (--require): without it the robot "
                 f"stops, so it cannot be swapped out; start {impl} beside it instead"
             )
-        priority = old.spec.priority
-        if priority is None:
-            priority = default_priority(old.spec.impl)
-        new_spec = behaviour_spec(
-            impl, robot, seed=zlib.crc32(impl.encode()) % 10_000, priority=priority
-        )
+        priority = row_priority(old.spec)
+        new_spec = behaviour_spec(impl, robot, seed=started_seed(impl), priority=priority)
         if new_spec.name in self.slots and self.slots[new_spec.name].state == "running":
             raise ValueError(f"{new_spec.name} is already running")
         first = threading.Event()
@@ -251,6 +245,7 @@ class Supervisor:
         return "running"
 
     def table(self) -> list[ServiceInfo]:
+        """The rows of ``brooks ps``: name, kind, impl, pid, state, restarts, uptime."""
         now = time.monotonic()
         rows = []
         with self._lock:
@@ -278,79 +273,13 @@ class Supervisor:
                         slot.child.stop()
                         slot.state = "stopped"
 
-    # requests --------------------------------------------------------------------------------
     def handle(self, req: SupervisorRequest) -> SupervisorReply:
-        """Carry out one request; never raises: every failure is ``ok=False`` and a short reason."""
-        try:
-            return self._handle(req)
-        except (KeyError, ValueError, RuntimeError) as exc:
-            text = exc.args[0] if exc.args else str(exc)
-            return SupervisorReply(ok=False, message=clip(text))
-        except Exception as exc:  # a bug or an OS error must not take the stack down
-            log.exception("supervisor request %s failed", clip(req.op, 40))
-            return SupervisorReply(ok=False, message=f"error: {clip(exc)}")
-
-    def _handle(self, req: SupervisorRequest) -> SupervisorReply:
-        if req.op not in OPS:
-            return SupervisorReply(
-                ok=False, message=f"unknown op {clip(req.op, 40)!r}; ops: {', '.join(OPS)}"
-            )
-        if req.op == "list":
-            return self._fit(SupervisorReply(ok=True, services=self.table()))
-        if req.op == "down":
-            self.stop.set()
-            return SupervisorReply(ok=True, message="shutting down")
-        check_name(req.name, "service name")
-        if req.op == "kill":
-            message = self.kill(req.name)
-        elif req.op == "restart":
-            message = self.restart(req.name)
-        elif req.op == "start":
-            message = self.start(req.name, parse_params(req.params))
-        else:
-            message = self.swap(req.name, req.impl)
-        return self._fit(SupervisorReply(ok=True, message=message, services=self.table()))
-
-    @staticmethod
-    def _fit(reply: SupervisorReply) -> SupervisorReply:
-        """Drop table rows until the reply is within SupervisorReply's size limit."""
-        limit = max_bytes(SupervisorReply) - 512
-        rows = list(reply.services or [])
-        while rows and len(encode(reply)) > limit:
-            rows = rows[: len(rows) * 3 // 4]
-            reply = SupervisorReply(
-                ok=reply.ok,
-                message=f"{reply.message} (table cut to {len(rows)} rows)".strip(),
-                services=rows,
-            )
-        return reply
-
-    def on_query(self, query: zenoh.Query) -> None:
-        """Zenoh thread: hand the query over; the supervisor's thread replies."""
-        try:
-            self.requests.put_nowait(query)
-        except queue.Full:
-            bus.answer(query, SupervisorReply(ok=False, message="supervisor busy; try again"))
-
-    def _serve_one(self, query: zenoh.Query) -> None:
-        try:
-            req = bus.read_request(query, SupervisorRequest)
-        except DecodeError as exc:
-            log.warning("rejected supervisor request: %s", clip(exc))
-            reply = SupervisorReply(ok=False, message=f"bad request: {clip(exc)}")
-        except Exception as exc:  # zenoh errors reading the payload
-            reply = SupervisorReply(ok=False, message=f"bad request: {clip(exc)}")
-        else:
-            reply = self.handle(req)
-        bus.answer(query, reply)
-        try:
-            query.drop()
-        except Exception:  # already gone
-            pass
+        """Carry out one request (brooks/launch/requests.py); never raises."""
+        return handle(self, req)
 
     def run(self, session: zenoh.Session, on_ready=None) -> None:
         """Serve requests and restart the fallen until ``self.stop`` is set; then shut down."""
-        queryable = session.declare_queryable(self.keys.supervisor(), self.on_query)
+        queryable = session.declare_queryable(self.keys.supervisor(), self.requests.on_query)
         token = session.liveliness().declare_token(self.keys.alive("supervisor"))
         self.watch = TokenWatch(session, self.keys)
         self._update_wanted()
@@ -360,10 +289,7 @@ class Supervisor:
                 on_ready(self)
             self.session = session
             while not self.stop.is_set():
-                try:
-                    self._serve_one(self.requests.get(timeout=0.1))
-                except queue.Empty:
-                    pass
+                self.requests.serve(timeout=0.1)
                 self.poll()
         finally:
             self.shutdown()

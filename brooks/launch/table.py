@@ -12,11 +12,13 @@ from __future__ import annotations
 import zlib
 from dataclasses import dataclass, field, replace
 
+from brooks.behaviour import behaviour_seed, load_behaviour, make_behaviour, parse_value, registered
 from brooks.codec import MAX_NAME
 from brooks.keys import check_chunk
 from brooks.logs import clip
 
 DEFAULT_BEHAVIOURS = ("avoid", "follow", "wander")
+"""The behaviours of a stack (and of the in-process loop) unless told otherwise."""
 MAX_PARAMS = 16
 """Most ``--param KEY=VALUE`` pairs one ``brooks start`` may carry."""
 MAX_PARAM_VALUE = 200
@@ -58,6 +60,7 @@ class ServiceSpec:
 
 
 def robot_ids(n: int) -> list[str]:
+    """The ids of a stack's ``n`` robots: r0, r1, ..."""
     return [f"r{i}" for i in range(n)]
 
 
@@ -95,8 +98,6 @@ def check_name(text: str, what: str = "name") -> str:
 
 def required_behaviours(impls) -> list[str]:
     """Those of ``impls`` whose class says ``required = True`` (the robot stops without them)."""
-    from brooks.behaviour import load_behaviour
-
     return [i for i in impls if getattr(load_behaviour(i), "required", False)]
 
 
@@ -197,7 +198,7 @@ def build_table(opts: StackOptions) -> list[ServiceSpec]:
             mapper = ("mapper", "--robot", robot) + (("--no-grid",) if opts.sonar == "ray" else ())
             table.append(ServiceSpec(scoped("mapper", robot), "mapper", mapper, robot))
         for j, impl in enumerate(opts.behaviours):
-            seed = opts.seed * 1000 + i * 100 + j
+            seed = behaviour_seed(opts.seed, i, j)
             table.append(behaviour_spec(impl, robot, seed, opts.params.get(impl)))
         arbiter = ("arbiter", "--robot", robot)
         if required:
@@ -206,10 +207,6 @@ def build_table(opts: StackOptions) -> list[ServiceSpec]:
     if opts.viewer:
         table.append(ServiceSpec("viewer", "viewer", ("viewer", "--port", str(opts.viewer_port))))
     return table
-
-
-def with_priority(spec: ServiceSpec, priority: int) -> ServiceSpec:
-    return replace(spec, priority=priority)
 
 
 def new_behaviour_spec(name: str, robots: list[str]) -> ServiceSpec:
@@ -224,38 +221,33 @@ def new_behaviour_spec(name: str, robots: list[str]) -> ServiceSpec:
     if robot not in robots:
         raise KeyError(clip(f"no robot {robot!r} in this stack (robots: {', '.join(robots)})"))
     check_registered(impl)
-    spec = behaviour_spec(impl, robot, seed=zlib.crc32(impl.encode()) % 10_000)
+    spec = behaviour_spec(impl, robot, seed=started_seed(impl))
     if spec.name != name:
         raise KeyError(f"no service named {name!r}")
     return spec
 
 
-def check_params(spec: ServiceSpec) -> None:
-    """Build the behaviour as its runner would (configuration only, no I/O): ValueError if it
-    refuses these parameters."""
-    from brooks.behaviour import make_behaviour, parse_value
+def started_seed(impl: str) -> int:
+    """The random seed of a behaviour started into a running stack (``brooks start`` of a new
+    row, ``brooks swap``): it has no slot in the table, so it is derived from its name (0-9999),
+    the same whenever it is started."""
+    return zlib.crc32(impl.encode()) % 10_000
 
+
+def check_params(spec: ServiceSpec) -> None:
+    """Build the behaviour as its runner will (``brooks.behaviour.make_behaviour``,
+    configuration only, no I/O): ValueError ("IMPL: bad parameters: ...") if it refuses these
+    parameters."""
     args = spec.args
     seed = int(args[args.index("--seed") + 1]) if "--seed" in args else None
     params = {k: parse_value(v) for k, v in spec_params(spec).items()}
+    name = args[args.index("--name") + 1]
     try:
-        make_behaviour(
-            spec.impl,
-            name=args[args.index("--name") + 1],
-            priority=spec.priority,
-            params=params,
-            seed=seed,
-        )
-    except Exception as exc:
-        raise ValueError(
-            clip(str(exc) if isinstance(exc, ValueError) else f"{spec.impl}: bad parameters: {exc}")
-        ) from None
-
-
-def registered() -> list[str]:
-    from brooks.behaviour import registered
-
-    return list(registered())
+        make_behaviour(spec.impl, name=name, priority=spec.priority, params=params, seed=seed)
+    except ValueError as exc:
+        raise ValueError(clip(str(exc))) from None
+    except Exception as exc:  # a class that refuses with another exception refuses all the same
+        raise ValueError(clip(f"{spec.impl}: bad parameters: {exc}")) from None
 
 
 def check_registered(impl: str) -> None:
@@ -268,7 +260,8 @@ def check_registered(impl: str) -> None:
         )
 
 
-def default_priority(impl: str) -> int:
-    from brooks.behaviour import load_behaviour
-
-    return int(load_behaviour(impl).priority)
+def row_priority(spec: ServiceSpec) -> int:
+    """The priority a behaviour row runs at: its own, else its class's default."""
+    if spec.priority is not None:
+        return spec.priority
+    return int(load_behaviour(spec.impl).priority)
