@@ -79,6 +79,14 @@ def start_stack(services, router, client):
     return avoid
 
 
+def driving_stack(services, router, client) -> tuple[Recorder, object, int]:
+    """The stack with cruise driving: (its recorder, avoid's process, the newest command tick)."""
+    rec = Recorder(client, router.keys)
+    avoid = start_stack(services, router, client)
+    wait_for(lambda: rec.driving(-1), timeout=60, what="cruise driving")
+    return rec, avoid, rec.pump()
+
+
 def check_stopped(rec: Recorder, k0: int, k1: int) -> None:
     """Every tick in [k0 + SLACK, k1] commanded, each a stop missing avoid; truth at rest from
     k0 + STOP_TICKS; no collision."""
@@ -96,10 +104,7 @@ def check_stopped(rec: Recorder, k0: int, k1: int) -> None:
 
 @pytest.mark.timeout(180)
 def test_sigstop_of_a_required_avoid_stops_the_robot_until_sigcont(services, router, client):
-    rec = Recorder(client, router.keys)
-    avoid = start_stack(services, router, client)
-    wait_for(lambda: rec.driving(-1), timeout=60, what="cruise driving")
-    k0 = rec.pump()
+    rec, avoid, k0 = driving_stack(services, router, client)
     os.kill(avoid.pid, signal.SIGSTOP)
     try:
         time.sleep(HOLD_S)
@@ -126,10 +131,7 @@ def test_sigstop_of_a_required_avoid_stops_the_robot_until_sigcont(services, rou
 
 @pytest.mark.timeout(180)
 def test_sigkill_of_a_required_avoid_stops_the_robot_until_it_is_back(services, router, client):
-    rec = Recorder(client, router.keys)
-    avoid = start_stack(services, router, client)
-    wait_for(lambda: rec.driving(-1), timeout=60, what="cruise driving")
-    k0 = rec.pump()
+    rec, avoid, k0 = driving_stack(services, router, client)
     avoid.kill()
     time.sleep(HOLD_S)
     k1 = rec.pump()
