@@ -2,10 +2,12 @@
 
 All distances in m, times in s; a "tick" here is a run step (brooks/launch/recorder.py),
 0..ticks. ``min_clearance_m`` is the closest approach of the robot body to any obstacle (from
-``Truth.clearance``); the follow error is |clearance - set point| on the ticks where follow won
-while in its FOLLOW state. The control counters say how well the robot was commanded:
-``ticks_without_command`` (no ArbiterStatus), ``ticks_missing_required`` (a required behaviour
-absent: the command was a stop), ``ticks_late`` (a live behaviour did not answer in time).
+``Truth.clearance``); the follow error is ``brooks.edges.follow_error`` of the true clearance
+(|clearance - set point|) on the ticks where follow won while in its FOLLOW state: the metrics
+score ground truth, while follow steers on its sonar estimate of the same distance. The control
+counters say how well the robot was commanded: ``ticks_without_command`` (no ArbiterStatus),
+``ticks_missing_required`` (a required behaviour absent: the command was a stop),
+``ticks_late`` (a live behaviour did not answer in time).
 ``status_faults`` turns the same records into the faults that fail a run, minus what the
 scenario's events excuse (``Excuses``).
 """
@@ -18,6 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from brooks.edges import SET_POINT, follow_error
 from brooks.launch.table import scoped
 from brooks.messages import ArbiterStatus, Odom, Truth
 
@@ -29,7 +32,7 @@ def run_metrics(
     ticks: int,
     dt: float,
     wall_time_s: float,
-    follow_set_point: float = 0.5,
+    follow_set_point: float = SET_POINT,
     robots: list[str] | None = None,
 ) -> dict:
     """Every metric of docs/scenarios.md from the records of ticks 0..``ticks``; ``robots``
@@ -87,6 +90,7 @@ class Excuses:
     down: dict[str, list[tuple[int, int]]] = field(default_factory=dict)
 
     def excused(self, step: int, service: str = "") -> bool:
+        """True if a fault of ``service`` at run step ``step`` is one the scenario asked for."""
         spans = self.windows + self.down.get(service, [])
         return any(a <= step <= b for a, b in spans)
 
@@ -137,7 +141,7 @@ def _distance(truth: list[Truth]) -> float:
 def orbit_deg(truth: list[Truth]) -> float | None:
     """Signed angle (deg, CCW positive) the first robot's path sweeps around its own centroid.
 
-    Going once round a shape (the seed's edge-following tests) gives about +-360 per lap; a
+    Going once round a shape (the report's edge-following tests) gives about +-360 per lap; a
     straight path sweeps at most 180, so a robot that leaves the shape stays well short of 360.
     None below 2 ticks.
     """
@@ -153,7 +157,8 @@ def orbit_deg(truth: list[Truth]) -> float | None:
 def behaviour_metrics(
     truth: list[Truth], status: list[ArbiterStatus], set_point: float, expected: int = 0
 ) -> dict:
-    """Share of ticks won per behaviour, follow error, avoid activations and first avoid turn.
+    """Share of ticks won per behaviour, follow error (m, against ``set_point`` m), avoid
+    activations and first avoid turn.
 
     The share is of ``expected`` robot-ticks (default: those with a status); ``none`` counts
     the ticks nobody had an opinion and the ticks with no controller at all (no status)."""
@@ -174,7 +179,7 @@ def behaviour_metrics(
         if s.winner == "follow" and states.get("follow") == "FOLLOW":
             c = clearance.get((s.robot, s.tick))
             if c is not None:
-                errors.append(abs(c - set_point))
+                errors.append(abs(follow_error(c, set_point)))
         if s.winner == "avoid" and prev_winner.get(s.robot) != "avoid":
             activations += 1
             if not first_state:

@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import signal
 import sys
 import threading
 import time
@@ -22,8 +21,11 @@ import uuid
 from dataclasses import replace
 from pathlib import Path
 
-from brooks import bus
+from brooks import bus, node
+from brooks.behaviour import parse_value
+from brooks.edges import SET_POINT
 from brooks.launch.events import SETTLE_TICKS, EventDriver, Fired, TableWatch, excuses
+from brooks.launch.metrics import late_rows, run_metrics, status_faults
 from brooks.launch.ready import resume_when_ready, sim_control, wait_ready
 from brooks.launch.recorder import Recorder
 from brooks.launch.scenario import (
@@ -35,7 +37,9 @@ from brooks.launch.scenario import (
 )
 from brooks.launch.supervisor import Supervisor
 from brooks.launch.table import StackOptions, build_table, robot_ids
-from brooks.logs import setup_logging
+from brooks.launch.up import add_stack_args, options_from_args
+from brooks.mapfile import from_flat, save_map
+from brooks.mapmetrics import map_metrics
 from brooks.messages import MapSnapshot, Truth, WorldInfo
 from brooks.procs import free_port
 
@@ -119,7 +123,7 @@ def experiment(
         if opts.mapper and world and rec.segments:
             seg = rec.segments[-1]
             last = seg.first + min(rec.step, scenario.ticks) - seg.base
-            metrics.update(map_metrics(session, keys, world[0], robots, out, last, seg.epoch))
+            metrics.update(score_final_map(session, keys, world[0], robots, out, last, seg.epoch))
         if scenario.expect:
             metrics["checks"] = evaluate(metrics, scenario.expect)
         write_outputs(out, metrics, sorted(rec.truth.values(), key=lambda t: (t.tick, t.robot)))
@@ -137,12 +141,10 @@ def experiment(
 
 def report(result: dict, scenario: Scenario, rec, watch, driver, wall: float, dt: float) -> None:
     """The metrics, and every fault and failed event as one line each, into ``result``."""
-    from brooks.launch.metrics import run_metrics, status_faults
-
     opts, ticks = scenario.options, scenario.ticks
     status = list(rec.status.values())
     truth = sorted(rec.truth.values(), key=lambda t: (t.tick, t.robot))
-    set_point = float(opts.params.get("follow", {}).get("setpoint", 0.5))
+    set_point = follow_set_point(opts)
     m = run_metrics(truth, list(rec.odom.values()), status, ticks, dt, wall, set_point, rec.robots)
     m["seed"], m["mode"], m["map"] = opts.seed, opts.mode, opts.map
     m["ticks_recorded"] = len({t.tick for t in truth})
@@ -158,13 +160,18 @@ def report(result: dict, scenario: Scenario, rec, watch, driver, wall: float, dt
     result["metrics"], result["faults"] = m, lines
 
 
+def follow_set_point(opts: StackOptions) -> float:
+    """The set point the follow error is scored against, m: the scenario's ``[params.follow]
+    setpoint``, else ``brooks.edges.SET_POINT`` (follow's default)."""
+    given = opts.params.get("follow", {}).get("setpoint")
+    return SET_POINT if given is None else float(parse_value(given))
+
+
 def window_counts(rec: Recorder, f: Fired) -> dict:
     """Robot-ticks in an event's window ``[tick, done + SETTLE_TICKS]`` with no command, and
     with a live behaviour late: what the event actually cost (it is excused, not hidden)."""
     if f.fired < 0:
         return {"uncommanded": None, "late": None}
-    from brooks.launch.metrics import late_rows
-
     last = min(f.done + SETTLE_TICKS, rec.ticks)
     steps = [(r, k) for r in rec.robots for k in range(f.event.tick, last + 1)]
     return {
@@ -192,21 +199,21 @@ def final_snapshot(
     return snap
 
 
-def map_metrics(
+def score_final_map(
     session, keys, world: WorldInfo, robots: list[str], out: Path, last_tick: int, epoch: int = 0
 ) -> dict:
-    from brooks.mapfile import from_flat, save_map
-    from brooks.mapmetrics import map_metrics as compute
-
+    """Fetch the first robot's final map from its mapper, write it to ``OUT/map.map`` and score
+    it against the world's true walls (``brooks.mapmetrics.map_metrics``)."""
     snap = final_snapshot(session, keys, robots[0], last_tick, epoch)
     if snap is None:
         return {"map_points": 0}
     walls = [tuple(world.walls[i : i + 4]) for i in range(0, len(world.walls), 4)]
     save_map(from_flat(snap.xy, snap.lines), out / "map.map")
-    return compute(snap.xy, snap.lines, walls)
+    return map_metrics(snap.xy, snap.lines, walls)
 
 
 def write_outputs(out: Path, metrics: dict, truth: list[Truth]) -> None:
+    """``OUT/metrics.json`` and ``OUT/trace.csv`` (ground truth, floats in full precision)."""
     out.mkdir(parents=True, exist_ok=True)
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2, sort_keys=True) + "\n")
     with open(out / "trace.csv", "w") as f:
@@ -260,16 +267,17 @@ def main(scenario: Scenario, out: str | Path, stop: threading.Event | None = Non
 
 
 def cli(argv: list[str]) -> int:
-    from brooks.launch.up import add_stack_args, options_from_args
-
+    """``brooks run``: the scenario and flags checked (exit 2 on a bad one), then the run."""
     parser = argparse.ArgumentParser(
         prog="brooks run", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("scenario", nargs="?", help="scenario .toml (see docs/scenarios.md)")
     add_stack_args(parser)
-    parser.add_argument("--ticks", type=int, default=None, help="ticks to run (default 600)")
+    parser.add_argument(
+        "--ticks", type=node.positive(int), default=None, help="ticks to run (default 600)"
+    )
     parser.add_argument("--out", default="runs/latest", help="output directory")
-    parser.add_argument("--log-level", default="WARNING")
+    parser.add_argument("--log-level", default="WARNING", help="DEBUG, INFO, WARNING or ERROR")
     args = parser.parse_args(argv)
     base = Scenario(StackOptions(viewer=False, mode="lockstep"))
     if args.scenario:
@@ -281,10 +289,6 @@ def cli(argv: list[str]) -> int:
     ticks = args.ticks if args.ticks is not None else base.ticks
     if ticks < 1:
         parser.error(f"--ticks {ticks}: must be at least 1")
-    setup_logging(args.log_level)
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
     try:
         check_event_ticks(base.events, ticks, "events")
     except ScenarioError as exc:
@@ -295,7 +299,7 @@ def cli(argv: list[str]) -> int:
     if opts.mode == "lockstep" and not renumbered:
         opts = replace(opts, pause_at=ticks)  # end on exactly tick N: the same map every run
     scenario = Scenario(opts, ticks, base.description, base.expect, base.events)
-    return main(scenario, args.out, stop)
+    return node.run(args, main, scenario, args.out)
 
 
 if __name__ == "__main__":

@@ -4,24 +4,35 @@ from __future__ import annotations
 
 import argparse
 import logging
-import signal
+import math
 import sys
 import threading
 from dataclasses import replace
 from pathlib import Path
 
-from brooks import bus
+from brooks import bus, node
+from brooks.behaviour import registered
 from brooks.keys import DEFAULT_NAMESPACE, check_namespace
 from brooks.launch.ready import resume_when_ready
 from brooks.launch.supervisor import Supervisor
-from brooks.launch.table import DEFAULT_BEHAVIOURS, StackOptions, build_table
-from brooks.logs import clip, setup_logging
+from brooks.launch.table import (
+    DEFAULT_BEHAVIOURS,
+    StackOptions,
+    build_table,
+    check_params,
+    spec_params,
+)
+from brooks.logs import clip
 from brooks.mapfile import MapError, load_map
 
 log = logging.getLogger("brooks.up")
 
 CONNECT_TIMEOUT_S = 5.0
 """s the supervisor's own session waits for the router (its children keep trying for ever)."""
+MAX_ROBOTS = 200
+"""Most robots one stack runs."""
+PORT = node.number(int, 1, 65535)
+"""A TCP port flag: an integer in [1, 65535] (anything else exits 2)."""
 
 
 def main(
@@ -125,10 +136,17 @@ def add_stack_args(parser: argparse.ArgumentParser) -> None:
         help="built-in world (arena, octagon, square) or a .map path (default arena)",
     )
     parser.add_argument("--model", choices=["peoplebot", "p3dx"], default=None)
-    parser.add_argument("--robots", type=int, default=None, help="number of robots (default 1)")
-    parser.add_argument("--seed", type=int, default=None)
+    parser.add_argument(
+        "--robots",
+        type=node.number(int, 1, MAX_ROBOTS),
+        default=None,
+        help="number of robots (default 1)",
+    )
+    parser.add_argument("--seed", type=int, default=None, help="the run's random seed (default 1)")
     parser.add_argument("--mode", choices=["realtime", "lockstep"], default=None)
-    parser.add_argument("--speed", type=float, default=None, help="real-time factor (default 1)")
+    parser.add_argument(
+        "--speed", type=node.positive(float), default=None, help="real-time factor (default 1)"
+    )
     parser.add_argument(
         "--behaviours", default=None, help=f"comma list (default {','.join(DEFAULT_BEHAVIOURS)})"
     )
@@ -142,7 +160,9 @@ def add_stack_args(parser: argparse.ArgumentParser) -> None:
 
 
 def options_from_args(args, parser, base: StackOptions | None = None, **extra) -> StackOptions:
-    """StackOptions from flags over ``base``; a bad value exits 2 with a message."""
+    """StackOptions from flags over ``base`` (a scenario's); a bad value, in a flag or in
+    ``base``, exits 2 with a message: behaviours must be registered and their parameters
+    accepted by their classes (checked by building each behaviour, ``check_params``)."""
     values = dict((base or StackOptions()).__dict__)
     for name in ("map", "model", "robots", "seed", "mode", "speed"):
         if getattr(args, name) is not None:
@@ -158,29 +178,35 @@ def options_from_args(args, parser, base: StackOptions | None = None, **extra) -
     if args.no_mapper:
         values["mapper"] = False
     values.update(extra)
-    if values["robots"] < 1 or values["robots"] > 200:
-        parser.error(f"--robots {values['robots']}: expected 1-200")
-    if values["speed"] <= 0:
-        parser.error(f"--speed {values['speed']}: must be positive")
+    if not 1 <= values["robots"] <= MAX_ROBOTS:
+        parser.error(f"--robots {values['robots']}: expected 1-{MAX_ROBOTS}")
+    if not (math.isfinite(values["speed"]) and values["speed"] > 0):
+        parser.error(f"--speed {values['speed']}: must be a finite number above 0")
     try:
         load_map(values["map"])
     except MapError as exc:
         parser.error(str(exc))
-    from brooks.behaviour import registered
-
     known = set(registered())
     for b in values["behaviours"]:
         if b not in known:
             parser.error(f"unknown behaviour {b!r}; registered: {', '.join(sorted(known))}")
-    return StackOptions(**values)
+    opts = StackOptions(**values)
+    for spec in build_table(replace(opts, robots=1)):
+        if spec.kind == "behaviour" and spec_params(spec):
+            try:
+                check_params(spec)
+            except ValueError as exc:
+                parser.error(str(exc))
+    return opts
 
 
 def cli(argv: list[str]) -> int:
+    """``brooks up``: parse and check the flags (exit 2 on a bad one), then run the stack."""
     parser = argparse.ArgumentParser(prog="brooks up", description=__doc__)
     add_stack_args(parser)
     parser.add_argument(
         "--port",
-        type=int,
+        type=PORT,
         default=bus.DEFAULT_PORT,
         help="port of the embedded router on 127.0.0.1",
     )
@@ -192,23 +218,17 @@ def cli(argv: list[str]) -> int:
         help="join this router instead of embedding one",
     )
     parser.add_argument("--namespace", default="brooks")
-    parser.add_argument("--viewer-port", type=int, default=8080)
+    parser.add_argument("--viewer-port", type=PORT, default=8080)
     parser.add_argument("--no-viewer", action="store_true")
     parser.add_argument("--log-dir", default="logs")
-    parser.add_argument("--log-level", default="INFO")
+    parser.add_argument("--log-level", default="INFO", help="DEBUG, INFO, WARNING or ERROR")
     args = parser.parse_args(argv)
     try:
         check_namespace(args.namespace)
     except ValueError as exc:
         parser.error(str(exc))
-    if not 0 < args.port < 65536:
-        parser.error(f"--port {args.port}: expected 1-65535")
     opts = options_from_args(args, parser, viewer=not args.no_viewer, viewer_port=args.viewer_port)
-    setup_logging(args.log_level)
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
-    return main(opts, args.port, args.connect, args.namespace, args.log_dir, stop)
+    return node.run(args, main, opts, args.port, args.connect, args.namespace, args.log_dir)
 
 
 if __name__ == "__main__":
