@@ -31,11 +31,14 @@ COMMANDS = {
 
 
 def usage() -> str:
+    """The command list ``brooks --help`` prints."""
     rows = "\n".join(f"  {name:<10} {help_}" for name, (_, help_) in COMMANDS.items())
     return f"usage: brooks COMMAND [ARGS...]\n\ncommands:\n{rows}\n"
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Dispatch ``brooks COMMAND ARGS...`` to the command's ``cli``; its exit code (2: unknown
+    command, 130: interrupted)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] in ("-h", "--help"):
         print(usage(), end="")

@@ -65,6 +65,7 @@ def call_interruptibly(bus_config: bus.BusConfig, req: SupervisorRequest, timeou
 
 
 def format_table(reply: SupervisorReply) -> str:
+    """The ``brooks ps`` table of a ``list`` reply: one aligned row per service."""
     rows = [("NAME", "KIND", "IMPL", "PID", "STATE", "RESTARTS", "UPTIME")]
     for s in reply.services or []:
         rows.append(
@@ -167,24 +168,30 @@ def _run(
 
 
 def cli_ps(argv):
+    """``brooks ps``: print the supervisor's service table."""
     return _run("list", argv, "ps")
 
 
 def cli_kill(argv):
+    """``brooks kill NAME``: stop a service (it stays stopped)."""
     return _run("kill", argv, "kill", needs_name=True)
 
 
 def cli_start(argv):
+    """``brooks start NAME [--param KEY=VALUE ...]``: start a stopped or new behaviour."""
     return _run("start", argv, "start", needs_name=True)
 
 
 def cli_restart(argv):
+    """``brooks restart NAME``: stop a service and start it again."""
     return _run("restart", argv, "restart", needs_name=True)
 
 
 def cli_swap(argv):
+    """``brooks swap OLD NEW``: make-before-break replacement of a running behaviour."""
     return _run("swap", argv, "swap", needs_name=True, needs_impl=True)
 
 
 def cli_down(argv):
+    """``brooks down``: stop the whole stack."""
     return _run("down", argv, "down")

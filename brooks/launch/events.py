@@ -11,9 +11,9 @@ the new set answers from step p + 1. A ``swap`` resumes as soon as the new behav
 up, since the supervisor waits for its first desire, and is done when the old one has stopped. In
 real time nothing is paused: the world runs on during the work, as it would for a real robot.
 
-**What is excused.** Each event records ``fired`` and ``done`` (the newest step when its work
-ended and the simulator ran again). Late, uncommanded and missing-required ticks in
-``[tick, done + SETTLE_TICKS]`` are no fault (metrics.run_faults); nor are the effects of a
+**What is excused.** Each event records ``fired`` and ``done`` (the newest step when its work ended
+and the simulator ran again). Late, uncommanded and missing-required ticks in ``[tick, done +
+SETTLE_TICKS]`` are no fault (``excuses``, read by metrics.status_faults); nor are the effects of a
 service the scenario stopped, until it is started again. The fault ops (sigstop, ...) excuse
 nothing. ``TableWatch`` compares the supervisor's table with what the events asked for, every
 ``POLL_S`` s: a restart, or a state other than expected (exited, backoff, stalled, silent, a
@@ -60,6 +60,7 @@ class Fired:
     message: str = ""
 
     def row(self) -> dict:
+        """The event's row of ``metrics.json`` ``events`` (without its window counts)."""
         e = self.event
         return {
             "tick": e.tick,
@@ -108,10 +109,12 @@ class TableWatch:
         self._thread = threading.Thread(target=self._loop, daemon=True, name="table-watch")
 
     def start(self) -> TableWatch:
+        """Start looking at the table every ``POLL_S`` s on a thread of its own."""
         self._thread.start()
         return self
 
     def stop(self) -> None:
+        """Stop the looking thread (waits up to 5 s for it)."""
         self._stop.set()
         self._thread.join(5.0)
 
@@ -136,6 +139,7 @@ class TableWatch:
             self.restarts.pop(service, None)  # re-read at the next poll
 
     def poll(self) -> None:
+        """One look at the supervisor's table: note every restart and unexpected state."""
         rows = self.sup.table()
         step = max(self.rec.step, 0)
         with self._lock:
@@ -248,6 +252,7 @@ class EventDriver:
 
     # the work of one event ------------------------------------------------------------------
     def do(self, e: Event, paused: bool) -> tuple[bool, str]:
+        """The work of one event (the simulator is ``paused`` or not): (ok, message)."""
         if e.op in SIGNALS:
             return self._signal(e)
         if e.op == "reset":

@@ -37,6 +37,7 @@ def expected_tokens(keys: Keys, table: list[ServiceSpec]) -> dict[str, set[str]]
 
 
 def missing(session: zenoh.Session, want: dict[str, set[str]]) -> list[str]:
+    """The liveliness tokens of ``want`` (``expected_tokens``) that are not live now."""
     out = []
     for key, names in want.items():
         have = bus.alive_names(session, key, timeout=1.0)
@@ -63,6 +64,8 @@ def wait_ready(
 def sim_control(
     session: zenoh.Session, keys: Keys, op: str, timeout: float = 5.0, **kwargs
 ) -> Reply | None:
+    """Send ``SimControl(op)`` (pause, resume, reset, ...) to the simulator; its Reply, or None
+    if none came within ``timeout`` s."""
     replies = bus.request(
         session, keys.sim_control(), SimControl(op=op, **kwargs), Reply, timeout=timeout
     )
@@ -133,4 +136,5 @@ class TokenWatch:
         return now - absent_since > SILENT_AFTER_S
 
     def undeclare(self) -> None:
+        """Drop the liveliness subscriber."""
         self._sub.undeclare()

@@ -39,6 +39,7 @@ class Segment:
     base: int
 
     def step(self, tick: int) -> int | None:
+        """The run step of this epoch's ``tick``; None outside the ticks the segment saw."""
         return self.base + tick - self.first if self.first <= tick <= self.last else None
 
 
@@ -46,8 +47,7 @@ class Recorder:
     """Collects Truth, Odom and ArbiterStatus of run steps 0..ticks of every robot.
 
     ``step`` is the newest step seen (-1 before the first); ``watch(k)`` returns an Event set once
-    step k has been seen, set on Zenoh's thread as the Truth arrives. ``on_step`` (optional) is
-    called on Zenoh's thread with each new step, for the event driver's pause request.
+    step k has been seen, set on Zenoh's thread as the Truth arrives.
     """
 
     def __init__(self, session, keys, robots: list[str], ticks: int):
@@ -63,7 +63,6 @@ class Recorder:
         self.duplicates = 0  # a second status or odometry for the same robot and step
         self.unplaced = 0  # odometry or status of no recorded segment (an epoch never seen)
         self.raw: list[tuple[type, bytes, int]] = []  # (type, payload, segment at arrival)
-        self.on_step = None
         self.armed = False  # Truth before ``arm`` is not recorded (real time: the sim runs
         # before the stack is ready, and status could lag its subscription's set-up)
         self._watches: list[tuple[int, threading.Event]] = []
@@ -100,7 +99,6 @@ class Recorder:
             return
         if not self.armed:
             return
-        new_step = None
         with self._lock:
             self.received += 1
             seg = self.segments[-1] if self.segments else None
@@ -116,14 +114,12 @@ class Recorder:
                 return
             self.truth[(msg.robot, step)] = replace(msg, tick=step)
             if step > self.step:
-                self.step = new_step = step
+                self.step = step
                 for item in [w for w in self._watches if w[0] <= step]:
                     self._watches.remove(item)
                     item[1].set()
             if all((r, self.ticks) in self.truth for r in self.robots):
                 self.done.set()
-        if new_step is not None and self.on_step is not None:
-            self.on_step(new_step)
 
     def place(self, msg, arrived: int) -> int | None:
         """The run step of an Odom or ArbiterStatus (``arrived``: segment index at arrival)."""
@@ -182,5 +178,6 @@ class Recorder:
             table[(msg.robot, step)] = replace(msg, tick=step)
 
     def close(self):
+        """Drop the recorder's subscribers."""
         for s in self.subs:
             s.undeclare()

@@ -70,7 +70,7 @@ OPS = {
 
 
 class ScenarioError(ValueError):
-    pass
+    """A scenario file that cannot be read or says something invalid (``brooks run`` exits 2)."""
 
 
 @dataclass(frozen=True)
@@ -93,12 +93,15 @@ class Event:
         return self.op in SCHEDULED_OPS
 
     def label(self) -> str:
+        """The event in a few words, as a log line or a fault names it (``swap follow cruise``)."""
         what = {"swap": f"swap {self.name} {self.impl}", "pause": f"pause {self.seconds:g} s"}
         return what.get(self.op, f"{self.op} {self.name}".strip())
 
 
 @dataclass
 class Scenario:
+    """A run ``brooks run`` carries out: the stack, its length, its checks and its events."""
+
     options: StackOptions
     ticks: int = 600
     description: str = ""
@@ -116,6 +119,7 @@ def _start(value, source) -> tuple[float, float, float]:
 
 
 def load_scenario(path: str | Path) -> Scenario:
+    """Read a scenario ``.toml``; ScenarioError naming the file for anything wrong in it."""
     path = Path(path)
     try:
         data = tomllib.loads(path.read_text())
@@ -218,6 +222,7 @@ def _safe_name(value) -> bool:
 
 
 def parse_check(text: str, where: str = "check"):
+    """An ``[expect]`` value ``"OP VALUE"`` -> (OP, VALUE text); ScenarioError otherwise."""
     parts = text.split(None, 1)
     if len(parts) != 2 or parts[0] not in OPS:
         raise ScenarioError(f"{where}: expected 'OP VALUE' with OP in {' '.join(OPS)}")
@@ -225,6 +230,7 @@ def parse_check(text: str, where: str = "check"):
 
 
 def lookup(metrics: dict, dotted: str):
+    """The value of a dotted metric name (``behaviour_share.avoid``); None if it is absent."""
     value = metrics
     for part in dotted.split("."):
         if not isinstance(value, dict) or part not in value:
