@@ -200,9 +200,7 @@ def from_flat(
 ) -> MapData:
     """A MapData from flat (or (N, 2) / (L, 4)) points and lines, m, as a ``MapSnapshot``
     carries them; ``home`` (x m, y m, theta rad) becomes a RobotHome object."""
-    pts = _rows(xy, 2)
-    segs = _rows(lines, 4)
-    data = MapData(name=name, lines=segs, points=pts)
+    data = MapData(name=name, lines=_rows(lines, 4), points=_rows(xy, 2))
     if home is not None:
         data.objects.append(MapObject("RobotHome", home[0], home[1], home[2], "Home"))
     return data
@@ -210,8 +208,7 @@ def from_flat(
 
 def _rows(flat, width: int) -> list[tuple[float, ...]]:
     """Rows of ``width`` floats from a flat or 2-D sequence; ValueError if it does not divide."""
-    a = np.asarray(flat, dtype=float).reshape(-1, width)
-    return [tuple(float(v) for v in row) for row in a]
+    return [tuple(row) for row in np.asarray(flat, dtype=float).reshape(-1, width).tolist()]
 
 
 def save_map(data: MapData, path: str | Path) -> None:

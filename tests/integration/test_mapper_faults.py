@@ -107,11 +107,7 @@ def test_a_killed_mapper_comes_back_with_its_map(services, router, client, tmp_p
         end = wait_for(lambda: max(driver.truth, default=0), what="a tick")
         time.sleep(0.3)
         end = max(driver.truth)
-        wait_for(
-            lambda: (driver.pump(), max(driver.pose, default=-1) >= end)[1],
-            timeout=60,
-            what="the mapper to catch up",
-        )
+        catch_up(driver, end)
         held = snapshot(client, router.keys)
         assert len(held.xy) > len(snap.xy)
         mapper = restart(services, router, client, mapper, *args)
@@ -131,6 +127,13 @@ def test_a_killed_mapper_comes_back_with_its_map(services, router, client, tmp_p
         assert "torn last record" in mapper.log_text() and str(store) in mapper.log_text()
     finally:
         driver.close()
+
+
+def catch_up(driver: Driver, tick: int, what: str = "the mapper to catch up") -> None:
+    """Wait (60 s at most) until the mapper has published its pose of ``tick``."""
+    wait_for(
+        lambda: (driver.pump(), max(driver.pose, default=-1) >= tick)[1], timeout=60, what=what
+    )
 
 
 def rss_kb(pid: int) -> int:
@@ -181,22 +184,12 @@ def test_hostile_odometry_and_sonar_neither_move_nor_grow_the_mapper(services, r
             sim(client, router, "pause")  # the attack lands between two known ticks
             time.sleep(0.2)
             last = odoms.drain()[-1][1]
-            wait_for(
-                lambda last=last: (driver.pump(), max(driver.pose, default=-1) >= last.tick)[1],
-                timeout=60,
-                what="the mapper to catch up",
-            )
+            catch_up(driver, last.tick)
             rss.append(rss_kb(mapper.pid))
             attack(odom_pub, sonar_pub, last)
             attacked.append(last.tick)
             sim(client, router, "resume")
-            wait_for(
-                lambda last=last: (driver.pump(), max(driver.pose, default=-1) >= last.tick + 100)[
-                    1
-                ],
-                timeout=60,
-                what="100 more poses",
-            )
+            catch_up(driver, last.tick + 100, "100 more poses")
         rss.append(rss_kb(mapper.pid))
     finally:
         driver.close()
@@ -235,11 +228,7 @@ def test_a_reset_restarts_dead_reckoning_and_keeps_the_map(services, router, cli
         sim(client, router, "pause")
         time.sleep(0.2)
         end = max(driver.truth)
-        wait_for(
-            lambda: (driver.pump(), max(driver.pose, default=-1) >= end)[1],
-            timeout=60,
-            what="the mapper to catch up",
-        )
+        catch_up(driver, end)
         old = driver.pose[end]
         held = snapshot(client, router.keys)
         last_seq = driver.points[-1].seq

@@ -103,13 +103,37 @@ def test_grid_points_wait_lie_on_the_wall_and_are_what_is_published():
     assert abs(lines.lines[1] - 3.0) < 0.03 and abs(lines.lines[3] - 3.0) < 0.03
 
 
-def test_cli_rejects_bad_grid_flags():
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["--grid-res", "0"],
+        ["--grid-cone", "180"],
+        ["--grid-cone", "-5"],
+        ["--grid-cone", "nan"],
+        ["--max-range", "inf"],  # the mapper's own checker let inf through; node.positive not
+        ["--grid-res", "inf"],
+        ["--batch", "0"],
+        ["--every", "x"],
+        ["--robot", "a/b"],
+    ],
+)
+def test_cli_rejects_bad_flags(argv):
     from brooks.services.mapper.service import cli
 
-    for argv in (["--grid-res", "0"], ["--grid-cone", "180"], ["--grid-cone", "-5"]):
-        with pytest.raises(SystemExit) as exc:
-            cli(argv)
-        assert exc.value.code == 2
+    with pytest.raises(SystemExit) as exc:
+        cli(argv)
+    assert exc.value.code == 2
+
+
+def test_cli_flag_defaults_are_mapper_options(monkeypatch):
+    """The flags' defaults are MapperOptions' own (one owner; the cone given in degrees)."""
+    from brooks.services.mapper import service
+
+    seen = {}
+    monkeypatch.setattr(service.node, "run", lambda args, main, *a, **kw: seen.update(a=a, kw=kw))
+    service.cli([])
+    _bus_cfg, options = seen["a"]
+    assert options == MapperOptions() and seen["kw"] == {"store_path": None}
 
 
 def test_snapshot_tick_is_the_last_sweep_in_the_map():
