@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import re
+import statistics
 import time
 
 import pytest
@@ -165,11 +166,20 @@ def attack(odom_pub, sonar_pub, last: Odom) -> None:
         bus.put(sonar_pub, Sonar("r0", last.tick + 10**6 + k, 0.0, ranges, 5.0, last.epoch))
 
 
-@pytest.mark.timeout(240)
+ROUNDS = 4
+"""Attacks in the hostile test. Its RSS check needs several: one burst can raise the mapper's
+RSS by 13.5 MB for good (measured; the allocator keeps its high-water mark), a leak grows it
+every round."""
+LEAK_KB = 14_000
+"""What the leak that test was written for added per round (5,000 future sweeps kept), kB."""
+
+
+@pytest.mark.timeout(300)
 def test_hostile_odometry_and_sonar_neither_move_nor_grow_the_mapper(services, router, client):
-    """Two rounds of ``attack``, each between two real ticks of a paused lock-step run and
-    followed by 100 real ticks. RSS is compared after round 1 and after round 2: a transient
-    peak (the inbox queue holding a burst) is reused, a leak would grow again."""
+    """``ROUNDS`` rounds of ``attack``, each between two real ticks of a paused lock-step run and
+    followed by 100 real ticks. RSS is read with the run paused and the mapper caught up, before
+    each round and after the last. A transient (the inbox holding a burst, numpy's scratch of a
+    grid update) raises the high-water mark once and is reused; a leak grows every round."""
     mapper, driver = start_stack(services, router, client)
     keys = router.keys
     odoms = bus.Inbox(Odom, name="odoms")
@@ -180,7 +190,7 @@ def test_hostile_odometry_and_sonar_neither_move_nor_grow_the_mapper(services, r
     try:
         sim(client, router, "resume")
         wait_for(lambda: max(driver.truth, default=0) > 150, timeout=60, what="tick 150")
-        for _ in range(2):
+        for _ in range(ROUNDS):
             sim(client, router, "pause")  # the attack lands between two known ticks
             time.sleep(0.2)
             last = odoms.drain()[-1][1]
@@ -190,6 +200,9 @@ def test_hostile_odometry_and_sonar_neither_move_nor_grow_the_mapper(services, r
             attacked.append(last.tick)
             sim(client, router, "resume")
             catch_up(driver, last.tick + 100, "100 more poses")
+        sim(client, router, "pause")
+        time.sleep(0.2)
+        catch_up(driver, odoms.drain()[-1][1].tick)
         rss.append(rss_kb(mapper.pid))
     finally:
         driver.close()
@@ -204,15 +217,20 @@ def test_hostile_odometry_and_sonar_neither_move_nor_grow_the_mapper(services, r
     truth = driver.truth[ticks[-1]]
     pose = driver.pose[ticks[-1]]
     assert math.hypot(pose.x - truth.x, pose.y - truth.y) < 0.2
-    print(f"mapper RSS {rss[0]} -> {rss[1]} (round 1) -> {rss[2]} kB (round 2)")
-    assert rss[2] - rss[1] < 6_000  # kB, measured -0.1 to +2.1 MB; found: +14 MB per 5,000 sweeps
-    assert rss[1] - rss[0] < 20_000  # the first burst, measured +0.9 to +7.7 MB; found: +110 MB
+    growth = [b - a for a, b in zip(rss, rss[1:], strict=False)]
+    print(f"mapper RSS before each round and after the last: {rss} kB, growth {growth} kB")
+    # A leak adds LEAK_KB every round (the grid's +-200 m jumps added 110 MB at once); a burst
+    # that raises the allocator's high-water mark does it once: so the median round must add
+    # under half a leak, and all rounds together under half of what the leak would add.
+    assert statistics.median(growth) < LEAK_KB / 2
+    assert rss[-1] - rss[0] < ROUNDS * LEAK_KB / 2
     mapper.stop()
     log = mapper.log_text()
     m = re.search(r"grid (\d+)x(\d+) cells", log)
     assert m and int(m.group(1)) * int(m.group(2)) < 500_000, m  # octagon: 12 m, ~440x440
     print(re.search(r"mapper stopping: .*", log).group(0))
-    assert "(ahead 10002, duplicate 42, implausible 8)" in log, log[-2000:]
+    counts = f"(ahead {ROUNDS * 5001}, duplicate {ROUNDS * 21}, implausible {ROUNDS * 4})"
+    assert counts in log, log[-2000:]
     assert "rejected message #1 on" in log  # the Inbox logs the refusals (clipped)
 
 
