@@ -168,8 +168,8 @@ def attack(odom_pub, sonar_pub, last: Odom) -> None:
 
 ROUNDS = 4
 """Attacks in the hostile test. Its RSS check needs several: one burst can raise the mapper's
-RSS by 13.5 MB for good (measured; the allocator keeps its high-water mark), a leak grows it
-every round."""
+RSS by 12.7 MB for good (measured, paused; the allocator keeps its high-water mark), a leak
+grows it every round."""
 LEAK_KB = 14_000
 """What the leak that test was written for added per round (5,000 future sweeps kept), kB."""
 
