@@ -103,26 +103,27 @@ def test_grid_points_wait_lie_on_the_wall_and_are_what_is_published():
     assert abs(lines.lines[1] - 3.0) < 0.03 and abs(lines.lines[3] - 3.0) < 0.03
 
 
-@pytest.mark.parametrize(
-    "argv",
-    [
-        ["--grid-res", "0"],
-        ["--grid-cone", "180"],
-        ["--grid-cone", "-5"],
-        ["--grid-cone", "nan"],
-        ["--max-range", "inf"],  # the mapper's own checker let inf through; node.positive not
-        ["--grid-res", "inf"],
-        ["--batch", "0"],
-        ["--every", "x"],
-        ["--robot", "a/b"],
-    ],
+BAD_FLAGS = (
+    "--grid-res 0",
+    "--grid-cone 180",
+    "--grid-cone -5",
+    "--grid-cone nan",
+    "--max-range inf",  # the mapper's own checker let inf through; node.positive does not
+    "--grid-res inf",
+    "--batch 0",
+    "--every x",
+    "--robot a/b",
 )
-def test_cli_rejects_bad_flags(argv):
+
+
+def test_cli_rejects_bad_flags():
+    """Each bad flag exits 2 (argparse's error) before anything joins the bus."""
     from brooks.services.mapper.service import cli
 
-    with pytest.raises(SystemExit) as exc:
-        cli(argv)
-    assert exc.value.code == 2
+    for flags in BAD_FLAGS:
+        with pytest.raises(SystemExit) as exc:
+            cli(flags.split())
+        assert exc.value.code == 2, flags
 
 
 def test_cli_flag_defaults_are_mapper_options(monkeypatch):
