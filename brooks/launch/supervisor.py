@@ -65,7 +65,7 @@ class Supervisor:
     """Owns the children. ``run(stop)`` loops until ``stop`` is set, then shuts all down."""
 
     def __init__(self, bus_config: bus.BusConfig, table: list[ServiceSpec], log_dir: str | Path):
-        self.bus = bus_config
+        self.bus_cfg = bus_config
         self.keys = bus_config.keys
         self.log_dir = Path(log_dir)
         for spec in table:
@@ -88,7 +88,7 @@ class Supervisor:
         args = [*slot.spec.args]
         if slot.spec.kind == "mapper":
             args += ["--store", str(self.store_path(slot.spec))]
-        args += self.bus.to_args()
+        args += self.bus_cfg.to_args()
         slot.child = Child(name, args, self.log_dir / f"{name}.log")
         slot.state = "running"
         self._update_wanted()
@@ -211,7 +211,7 @@ class Supervisor:
             raise ValueError(f"{new_spec.name} is already running")
         first = threading.Event()
         key = self.keys.desire(robot, impl)
-        with bus.open_session(self.bus) as session:
+        with bus.open_session(self.bus_cfg) as session:
             sub = session.declare_subscriber(key, lambda s: _set_if_desire(s, first))
             with self._lock:
                 slot = Slot(new_spec)

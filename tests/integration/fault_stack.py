@@ -121,9 +121,9 @@ class FaultStack:
             stderr=subprocess.STDOUT,
             stdin=subprocess.DEVNULL,
         )
-        self.bus = bus.client_bus(self.port, self.ns)
-        self.keys = self.bus.keys
-        self.session = bus.open_session(self.bus)
+        self.bus_cfg = bus.client_bus(self.port, self.ns)
+        self.keys = self.bus_cfg.keys
+        self.session = bus.open_session(self.bus_cfg)
         self.tape = Tape()
         keys = self.keys
         self.subs = [
@@ -154,7 +154,7 @@ class FaultStack:
 
     def ps(self) -> str:
         out = subprocess.run(
-            [sys.executable, "-m", "brooks", "ps", *self.bus.to_args()],
+            [sys.executable, "-m", "brooks", "ps", *self.bus_cfg.to_args()],
             capture_output=True,
             text=True,
             timeout=60,

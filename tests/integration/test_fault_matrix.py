@@ -192,7 +192,13 @@ def test_arbiter_lost_watchdog_stops_the_robot(stack, sig):
         f"v0 {v0:.3f} m/s w0 {w0:.3f} rad/s, "
         + (f"at rest from {rest} ({rest - c} ticks)" if rest >= 0 else "commanded before rest")
     )
-    k_back = s.tape.get("cmd", resumed, k_end)[0].tick
+    # the first commands after SIGCONT may answer ticks from before it (sonar queued while the
+    # arbiter was stopped) and its current ticks follow once its session is back: wait for one
+    k_back = wait_for(
+        lambda: s.tape.get("cmd", resumed, k_end),
+        30,
+        what=f"a command for tick {k_end} or later\n{s.logs(('arbiter',))}",
+    )[0].tick
     assert_every_tick_commanded(s, resumed, k_back, k_back + 20)
     assert_no_collision(s, since)
     check_deferred(s)

@@ -6,7 +6,8 @@ stalled or silent service, no late, uncommanded or missing-required tick outside
 window), 0 collision ticks, every event done, the four resets seen as new runs, and control back
 after each event within the stated bound: every tick from ``done + SETTLE_TICKS`` on is commanded
 (that is what "no fault" checks), and inside the windows no tick of a kill, start or swap is
-uncommanded at all, and at most one of a reset (the design's "control resumes within one tick").
+uncommanded at all, and at most one of a reset (the design's "control resumes within one tick";
+a reset shares its tick, so its window, with a start or a swap).
 
 The behaviours cycle through: kill wander, start wander, swap follow -> limiter, swap limiter ->
 follow, kill avoid (required: the robot stops until it is back), start avoid, kill follow,
@@ -98,8 +99,12 @@ def test_soak_ten_thousand_ticks_of_kills_swaps_and_resets(tmp_path):
     assert len(events) == len(range(EVERY, TICKS, EVERY)) + m["resets_seen"]
     assert all(e["ok"] for e in events), [e for e in events if not e["ok"]]
     assert all(0 <= e["lag"] for e in events)
+    # events at one tick share one pause and one window [tick, done + SETTLE_TICKS], so each
+    # reports the window's count: a swap that shares its tick with a reset (tick 4000) sees the
+    # tick the reset may cost. The bound is per window: 1 with a reset in it, else 0.
+    resets = {e["tick"] for e in events if e["op"] == "reset"}
     for e in events:
-        bound = 1 if e["op"] == "reset" else 0
+        bound = 1 if e["tick"] in resets else 0
         assert e["uncommanded"] <= bound, e
     assert m["service_restarts"] == 0
     # avoid is required: while the scenario has it down the arbiter commands a stop
