@@ -3,17 +3,20 @@
 sim (lock-step, the arena, seed 1) + cruise (priority 10, always an opinion) + avoid (70) +
 arbiter over the real router. Cruise drives straight on until something is near; then avoid
 wins, and the cruise service must log "cruise: pre-empted by avoid at tick K" for the first tick
-K avoid won after a tick cruise won. Avoid, which only ever yields, is never pre-empted.
+K avoid won after a tick cruise won. Avoid, which only ever yields, is never pre-empted. Forged
+statuses (far ahead, another run, another robot, undecodable) are counted and dropped.
 """
 
 from __future__ import annotations
 
 import re
+from dataclasses import replace
 
 import pytest
 from conftest import wait_for
 
 from brooks import bus
+from brooks.codec import encode
 from brooks.messages import ArbiterStatus, Reply, SimControl
 
 
@@ -64,4 +67,25 @@ def test_a_running_behaviour_logs_its_preemption(services, router, client):
     told = [int(k) for k in re.findall(r"pre-empted by avoid at tick (\d+)", log)]
     assert tick in told
     assert all(statuses[k - 1].winner == "cruise" for k in told if k - 1 in statuses)
+
+    # hostile statuses are counted and dropped like any message: far ahead, another run well
+    # into it, another robot's, and bytes that do not decode; cruise goes on answering
+    newest = statuses[max(statuses)]
+    forged = [
+        replace(newest, tick=2**40, winner="avoid"),
+        replace(newest, tick=900, epoch=newest.epoch ^ 1, winner="avoid"),
+        replace(newest, robot="r1", winner="avoid"),
+    ]
+    for msg in forged:
+        client.put(keys.arbiter_status("r0"), encode(msg))
+    client.put(keys.arbiter_status("r0"), b"\x00 not a message")
+    wait_for(
+        lambda: kids["cruise"].log_text().count("rejected message") >= 4,
+        timeout=30,
+        what="four rejected statuses in cruise's log",
+    )
+    again = max(statuses) + 30
+    wait_for(lambda: takeover() is not None and max(statuses) >= again, 60, what="30 more ticks")
+    rows = {b.name: b for b in statuses[max(statuses)].behaviours}
+    assert rows["cruise"].alive and rows["cruise"].answered, "cruise stopped answering"
     sub.undeclare()
