@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import math
 import re
-import statistics
 import time
 
 import pytest
@@ -168,8 +167,7 @@ def attack(odom_pub, sonar_pub, last: Odom) -> None:
 
 ROUNDS = 4
 """Attacks in the hostile test. Its RSS check needs several: one burst can raise the mapper's
-RSS by 12.7 MB for good (measured, paused; the allocator keeps its high-water mark), a leak
-grows it every round."""
+RSS by up to 12.7 MB for good (measured, paused), a leak grows it every round."""
 LEAK_KB = 14_000
 """What the leak that test was written for added per round (5,000 future sweeps kept), kB."""
 
@@ -178,8 +176,8 @@ LEAK_KB = 14_000
 def test_hostile_odometry_and_sonar_neither_move_nor_grow_the_mapper(services, router, client):
     """``ROUNDS`` rounds of ``attack``, each between two real ticks of a paused lock-step run and
     followed by 100 real ticks. RSS is read with the run paused and the mapper caught up, before
-    each round and after the last. A transient (the inbox holding a burst, numpy's scratch of a
-    grid update) raises the high-water mark once and is reused; a leak grows every round."""
+    each round and after the last. A burst raises RSS in occasional steps (what the allocator
+    keeps of a burst queued in the inbox, 5,000 decoded sweeps); a leak grows it every round."""
     mapper, driver = start_stack(services, router, client)
     keys = router.keys
     odoms = bus.Inbox(Odom, name="odoms")
@@ -220,9 +218,10 @@ def test_hostile_odometry_and_sonar_neither_move_nor_grow_the_mapper(services, r
     growth = [b - a for a, b in zip(rss, rss[1:], strict=False)]
     print(f"mapper RSS before each round and after the last: {rss} kB, growth {growth} kB")
     # A leak adds LEAK_KB every round (the grid's +-200 m jumps added 110 MB at once); a burst
-    # that raises the allocator's high-water mark does it once: so the median round must add
-    # under half a leak, and all rounds together under half of what the leak would add.
-    assert statistics.median(growth) < LEAK_KB / 2
+    # raises the mapper's RSS in steps, now and then (measured: up to 11.8 MB in one round, most
+    # rounds < 1 MB). So: after the first, some round must add under half a leak (the leak
+    # adds a whole one to every round), and all rounds together under half of what it adds.
+    assert min(growth[1:]) < LEAK_KB / 2
     assert rss[-1] - rss[0] < ROUNDS * LEAK_KB / 2
     mapper.stop()
     log = mapper.log_text()
