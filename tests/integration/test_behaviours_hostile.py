@@ -30,6 +30,7 @@ from brooks.messages import (
     SimControl,
     Sonar,
 )
+from tests.integration.test_behaviours_stack import resume, start_control
 
 STATUS_BYTES = 8192  # a status with 32 rows is about 2.5 KB
 
@@ -73,22 +74,10 @@ def forged_sonar(tick: int, epoch: int) -> Sonar:
 def test_forged_ticks_names_and_a_reset_do_not_stop_control(services, router, client):
     keys = router.keys
     rec = Recorder(client, keys)
-    services.start("sim", "sim", "--mode", "lockstep", "--map", "arena", "--seed", "1")
-    for name in ("avoid", "cruise"):
-        services.start(name, "behaviour", name)
-    services.start("arbiter", "arbiter", "--require", "avoid")
-    wait_for(
-        lambda: bus.alive_names(client, keys.alive_behaviours("r0")) >= {"avoid", "cruise"},
-        timeout=60,
-        what="behaviour tokens",
+    start_control(
+        services, router, client, ("avoid", "cruise"), arbiter_args=("--require", "avoid")
     )
-    wait_for(
-        lambda: "arbiter" in bus.alive_names(client, keys.alive_controllers("r0")),
-        timeout=60,
-        what="arbiter token",
-    )
-    [reply] = bus.request(client, keys.sim_control(), SimControl(op="resume"), Reply)
-    assert reply.ok
+    resume(client, keys)
     wait_for(lambda: rec.pump()[1] >= 50, timeout=60, what="50 ticks")
     epoch, k0 = rec.pump()
 

@@ -17,7 +17,8 @@ from conftest import wait_for
 
 from brooks import bus
 from brooks.codec import encode
-from brooks.messages import ArbiterStatus, Reply, SimControl
+from brooks.messages import ArbiterStatus
+from tests.integration.test_behaviours_stack import resume, start_control
 
 
 def first_takeover(statuses: dict[int, ArbiterStatus]) -> int | None:
@@ -37,21 +38,8 @@ def test_a_running_behaviour_logs_its_preemption(services, router, client):
     statuses: dict[int, ArbiterStatus] = {}
     inbox = bus.Inbox(ArbiterStatus, name="test")
     sub = client.declare_subscriber(keys.arbiter_status("r0"), inbox)
-    services.start("sim", "sim", "--mode", "lockstep", "--map", "arena", "--seed", "1")
-    kids = {n: services.start(n, "behaviour", n) for n in ("cruise", "avoid")}
-    services.start("arbiter", "arbiter")
-    wait_for(
-        lambda: bus.alive_names(client, keys.alive_behaviours("r0")) >= {"avoid", "cruise"},
-        timeout=60,
-        what="behaviour tokens",
-    )
-    wait_for(
-        lambda: "arbiter" in bus.alive_names(client, keys.alive_controllers("r0")),
-        timeout=60,
-        what="arbiter token",
-    )
-    [reply] = bus.request(client, keys.sim_control(), SimControl(op="resume"), Reply)
-    assert reply.ok
+    kids = start_control(services, router, client, ("cruise", "avoid"))
+    resume(client, keys)
 
     def takeover():
         for _key, msg in inbox.drain():

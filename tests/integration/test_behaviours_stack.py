@@ -38,23 +38,36 @@ class Recorder:
         return max(self.cmds, default=-1)
 
 
-def start_stack(services, router, client):
+def start_control(services, router, client, behaviours, *, behaviour_args=(), arbiter_args=()):
+    """sim (lock-step, the arena, seed 1), one service per behaviour and the arbiter, up once
+    every behaviour token and the arbiter's are live (the sim still paused); name -> Child."""
     keys = router.keys
     services.start("sim", "sim", "--mode", "lockstep", "--map", "arena", "--seed", "1")
-    kids = {n: services.start(n, "behaviour", n, "--seed", "1") for n in BEHAVIOURS}
-    services.start("arbiter", "arbiter")
+    kids = {n: services.start(n, "behaviour", n, *behaviour_args) for n in behaviours}
+    services.start("arbiter", "arbiter", *arbiter_args)
     wait_for(
-        lambda: bus.alive_names(client, keys.alive_behaviours("r0")) >= set(BEHAVIOURS),
-        timeout=30,
+        lambda: bus.alive_names(client, keys.alive_behaviours("r0")) >= set(behaviours),
+        timeout=60,
         what="behaviour tokens",
     )
     wait_for(
         lambda: "arbiter" in bus.alive_names(client, keys.alive_controllers("r0")),
-        timeout=30,
+        timeout=60,
         what="arbiter token",
     )
+    return kids
+
+
+def resume(client, keys) -> None:
+    """Start the paused lock-step sim (the test is the starter)."""
+    [reply] = bus.request(client, keys.sim_control(), SimControl(op="resume"), Reply)
+    assert reply.ok
+
+
+def start_stack(services, router, client):
+    kids = start_control(services, router, client, BEHAVIOURS, behaviour_args=("--seed", "1"))
     assert {"sim", "avoid.r0", "follow.r0", "wander.r0", "arbiter.r0"} <= bus.alive_names(
-        client, keys.alive_all()
+        client, router.keys.alive_all()
     )
     return kids
 
@@ -64,8 +77,7 @@ def test_stack_commands_every_tick_and_survives_a_killed_behaviour(services, rou
     keys = router.keys
     rec = Recorder(client, keys)
     kids = start_stack(services, router, client)
-    [reply] = bus.request(client, keys.sim_control(), SimControl(op="resume"), Reply)
-    assert reply.ok
+    resume(client, keys)
 
     wait_for(lambda: rec.pump() >= 150, timeout=60, what="150 ticks of commands")
     # every tick from 0 was answered, by the arbiter, with all three behaviours answering
