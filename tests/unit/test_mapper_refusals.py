@@ -214,6 +214,36 @@ def test_sweeps_waiting_for_odometry_are_capped():
     )  # still mapping
 
 
+def test_the_integration_tests_bursts_leave_nothing_behind():
+    """The burst of test_mapper_faults' hostile test (a far-future odometry, four +-200 m wheel
+    jumps, 5,000 future sweeps, the real odometry repeated), five times between real ticks:
+    the mapper's Python memory after the fifth is what it was after the first (that test reads
+    RSS, which also holds what the allocator keeps; this counts live objects only). Refusals
+    are counted, not kept, as the service's ``Inbox.reject`` does."""
+    options = MapperOptions(batch=2, every=1, line_every=1)
+    mp = Mapper(info(), options, box_world(), reject=lambda msg, why: None)
+    drive(mp, range(10))
+    traced = []
+    tracemalloc.start()
+    for rnd in range(5):
+        first = 10 + 20 * rnd
+        last = odom(first - 1, STEP * (first - 1))
+        mp.on_odom(last)  # the real odometry again: a duplicate, refused
+        mp.on_odom(odom(last.tick + 10**6, STEP * last.tick))
+        for k, jump in enumerate((200.0, -200.0, 200.0, -200.0)):
+            mp.on_odom(odom(last.tick + 1 + k, STEP * last.tick + jump, right=STEP * last.tick))
+        for k in range(5000):
+            if k % 250 == 0:
+                mp.on_odom(last)
+            mp.on_sonar(sonar(last.tick + 10**6 + k))
+        drive(mp, range(first, first + 20))
+        traced.append(tracemalloc.get_traced_memory()[0])
+    tracemalloc.stop()
+    assert mp.refused["ahead"] == 5 * 5001 and mp.refused["implausible"] == 5 * 4
+    print(f"traced memory after each burst: {traced} bytes")
+    assert traced[-1] - traced[0] < 200_000  # 80 real ticks mapped between them; a leak: MBs
+
+
 def test_a_future_tick_believed_after_a_quiet_spell_does_not_freeze_the_mapper():
     """The gate believes anything after a quiet second (a paused simulation): a forged future
     odometry then wins, and the real run looks stale. RESYNC stale ticks in a row bring it back
