@@ -41,6 +41,11 @@ def box_world(x0=-1.0, y0=0.0, x1=12.0, y1=4.0):
     return WorldInfo("box", walls, [], ["r0"], 0.1, "lockstep")
 
 
+def frozen_gate() -> TickGate:
+    """A gate whose clock stands still: never quiet, whatever the machine's load."""
+    return TickGate(clock=lambda: 0.0)
+
+
 class Refusals(list):
     """A ``reject`` callback that keeps ``(message, reason)``."""
 
@@ -194,8 +199,10 @@ def test_the_grid_never_grows_beyond_its_bounds_or_cap():
 
 
 def test_sweeps_waiting_for_odometry_are_capped():
-    """Found: 5,000 future-tick Sonars leaked 14 MB."""
-    mp, _ = mapper()
+    """Found: 5,000 future-tick Sonars leaked 14 MB. (The gate's clock stands still: traced, the
+    loop can take over the gate's quiet second on a loaded machine, which then believes a
+    forged tick: seen once, 807 of 2,500 refused.)"""
+    mp, _ = mapper(gate=frozen_gate())
     drive(mp, range(10))
     tracemalloc.start()
     base = tracemalloc.get_traced_memory()[0]
@@ -221,7 +228,7 @@ def test_the_integration_tests_bursts_leave_nothing_behind():
     RSS, which also holds what the allocator keeps; this counts live objects only). Refusals
     are counted, not kept, as the service's ``Inbox.reject`` does."""
     options = MapperOptions(batch=2, every=1, line_every=1)
-    mp = Mapper(info(), options, box_world(), reject=lambda msg, why: None)
+    mp = Mapper(info(), options, box_world(), reject=lambda msg, why: None, gate=frozen_gate())
     drive(mp, range(10))
     traced = []
     tracemalloc.start()
