@@ -24,7 +24,7 @@ from pathlib import Path
 from brooks import bus, node
 from brooks.behaviour import parse_value
 from brooks.edges import SET_POINT
-from brooks.launch.events import SETTLE_TICKS, EventDriver, Fired, TableWatch, excuses
+from brooks.launch.events import SETTLE_TICKS, EventDriver, Fired, excuses
 from brooks.launch.metrics import late_rows, run_metrics, status_faults
 from brooks.launch.ready import resume_when_ready, sim_control, wait_ready
 from brooks.launch.recorder import Recorder
@@ -37,6 +37,7 @@ from brooks.launch.scenario import (
 )
 from brooks.launch.supervisor import Supervisor
 from brooks.launch.table import StackOptions, build_table, robot_ids
+from brooks.launch.tablewatch import TableWatch
 from brooks.launch.up import add_stack_args, options_from_args
 from brooks.mapfile import from_flat, save_map
 from brooks.mapmetrics import map_metrics

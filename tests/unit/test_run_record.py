@@ -6,10 +6,11 @@ from __future__ import annotations
 import pytest
 
 from brooks.codec import encode
-from brooks.launch.events import Fired, TableWatch, excuses, swapped_in, token_name
+from brooks.launch.events import Fired, excuses, swapped_in, token_name
 from brooks.launch.metrics import Excuses, run_metrics, status_faults
 from brooks.launch.recorder import Recorder
 from brooks.launch.scenario import Event, ScenarioError, load_scenario, parse_events
+from brooks.launch.tablewatch import TableWatch
 from brooks.messages import ArbiterStatus, BehaviourStatus, Command, ServiceInfo, Truth
 
 
