@@ -14,7 +14,7 @@ from brooks.messages import ArbiterStatus, BehaviourStatus, Command, Odom, Truth
 SCENARIOS = sorted((Path(__file__).resolve().parents[2] / "scenarios").glob("*.toml"))
 
 
-def test_default_table_is_the_seed_stack():
+def test_default_table_is_the_report_stack():
     names = [s.name for s in build_table(StackOptions())]
     assert names == ["sim", "mapper", "avoid", "follow", "wander", "arbiter", "viewer"]
 
@@ -291,3 +291,37 @@ def test_a_huge_table_is_cut_to_fit_the_reply_limit(tmp_path):
     assert reply.ok
     decode(encode(reply), SupervisorReply)  # within the limit the client checks
     assert len(reply.services) > 500
+
+
+def test_behaviour_seeds_are_behaviour_seed_of_robot_and_slot():
+    from brooks.behaviour import behaviour_seed
+
+    table = build_table(StackOptions(robots=2, seed=3, viewer=False, mapper=False))
+    seeds = [int(s.args[s.args.index("--seed") + 1]) for s in table if s.kind == "behaviour"]
+    assert seeds == [behaviour_seed(3, i, j) for i in range(2) for j in range(3)]
+    assert seeds[:3] == [3000, 3001, 3002]  # the distributed formula, kept: traces unchanged
+
+
+def test_parameters_a_class_refuses_exit_2_before_anything_starts(capsys):
+    import argparse
+
+    from brooks.launch.up import add_stack_args, options_from_args
+
+    parser = argparse.ArgumentParser(prog="brooks run")
+    add_stack_args(parser)
+    args = parser.parse_args([])
+    good = StackOptions(params={"follow": {"setpoint": "0.6"}}, viewer=False)
+    assert options_from_args(args, parser, good).params == good.params
+    bad = StackOptions(params={"follow": {"no_such_knob": "3"}}, viewer=False)
+    with pytest.raises(SystemExit) as exc:
+        options_from_args(args, parser, bad)
+    assert exc.value.code == 2
+    assert "follow: bad parameters" in capsys.readouterr().err
+
+
+def test_the_follow_error_is_scored_against_the_scenarios_set_point_or_edges():
+    from brooks.edges import SET_POINT
+    from brooks.launch.run import follow_set_point
+
+    assert follow_set_point(StackOptions()) == SET_POINT
+    assert follow_set_point(StackOptions(params={"follow": {"setpoint": "0.6"}})) == 0.6
