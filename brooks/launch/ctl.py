@@ -12,7 +12,7 @@ import os
 import sys
 import threading
 
-from brooks import bus
+from brooks import bus, node
 from brooks.launch.table import MAX_PARAMS, parse_params
 from brooks.logs import clip
 from brooks.messages import SupervisorReply, SupervisorRequest
@@ -99,10 +99,12 @@ def _parser(command: str, needs_name: bool, needs_impl: bool) -> argparse.Argume
             metavar="KEY=VALUE",
             help=f"behaviour constructor argument (repeatable, at most {MAX_PARAMS})",
         )
-    parser.add_argument("--timeout", type=float, default=30.0, help="seconds to wait for a reply")
+    parser.add_argument(
+        "--timeout", type=node.positive(float), default=30.0, help="seconds to wait for a reply"
+    )
     parser.add_argument(
         "--port",
-        type=int,
+        type=node.number(int, 1, 65535),
         default=None,
         help="shorthand for --connect tcp/127.0.0.1:PORT (the port `brooks up --port` used)",
     )
@@ -118,11 +120,7 @@ def _run(
     if args.port is not None:
         if args.connect:
             parser.error("give --port or --connect, not both")
-        if not 0 < args.port < 65536:
-            parser.error(f"--port {args.port}: expected 1-65535")
         args.connect = [f"tcp/127.0.0.1:{args.port}"]
-    if args.timeout <= 0:
-        parser.error(f"--timeout {args.timeout}: must be positive")
     cfg = bus.bus_from_args(args, parser)
     cfg.connect_timeout = CONNECT_TIMEOUT_S
     params = list(getattr(args, "param", None) or [])
