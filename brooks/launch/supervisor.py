@@ -62,7 +62,8 @@ class Slot:
 
 
 class Supervisor:
-    """Owns the children. ``run(stop)`` loops until ``stop`` is set, then shuts all down."""
+    """Owns the children. ``run(session)`` serves requests and restarts the fallen until
+    ``self.stop`` is set, then shuts them all down."""
 
     def __init__(self, bus_config: bus.BusConfig, table: list[ServiceSpec], log_dir: str | Path):
         self.bus_cfg = bus_config
