@@ -16,6 +16,7 @@ from brooks.behaviour import behaviour_seed, load_behaviour, make_behaviour, par
 from brooks.codec import MAX_NAME
 from brooks.keys import check_chunk
 from brooks.logs import clip
+from brooks.services.sim.options import SimOptions
 
 DEFAULT_BEHAVIOURS = ("avoid", "follow", "wander")
 """The behaviours of a stack (and of the in-process loop) unless told otherwise."""
@@ -29,21 +30,21 @@ MAX_PARAM_VALUE = 200
 class StackOptions:
     """What ``brooks up`` and ``brooks run`` start; defaults: the avoidance arena, one PeopleBot."""
 
-    map: str = "arena"
-    model: str = "peoplebot"
-    robots: int = 1
-    seed: int = 1
-    mode: str = "realtime"  # or "lockstep"
-    speed: float = 1.0
+    map: str = SimOptions.map
+    model: str = SimOptions.model
+    robots: int = SimOptions.robots
+    seed: int = 1  # a stack's default run (the simulator alone defaults to 0)
+    mode: str = SimOptions.mode  # "realtime" or "lockstep"
+    speed: float = SimOptions.speed
     behaviours: tuple[str, ...] = DEFAULT_BEHAVIOURS
     params: dict[str, dict[str, str]] = field(default_factory=dict)  # behaviour -> key -> value
     start: tuple[float, float, float] | None = None  # r0's start pose, m, m, rad
-    sonar: str = "cone"
-    odom_error: float | None = None  # None: the model's default
+    sonar: str = SimOptions.sonar
+    odom_error: float | None = SimOptions.odom_error  # None: the model's default
     mapper: bool = True
     viewer: bool = True
     viewer_port: int = 8080
-    lockstep_timeout: float = 2.0
+    lockstep_timeout: float = SimOptions.lockstep_timeout
     pause_at: int = 0  # the sim pauses once this tick is published (brooks run, lock-step)
 
 

@@ -17,21 +17,22 @@ SIM_MODES = ("realtime", "lockstep")
 
 @dataclass
 class SimOptions:
-    """The service's settings; the CLI flags map one to one (docs/simulator.md)."""
+    """The service's settings; the CLI flags map one to one (docs/simulator.md). The run's
+    defaults are ``SimConfig``'s own, read from it, not copied."""
 
     map: str = "arena"
-    model: str = "peoplebot"
-    robots: int = 1
-    seed: int = 0
+    model: str = SimConfig.model
+    robots: int = SimConfig.robots
+    seed: int = SimConfig.seed
     mode: str = "realtime"  # or "lockstep"
     speed: float = 1.0  # real-time factor
-    dt: float = 0.1  # s
-    substeps: int = 10
+    dt: float = SimConfig.dt  # s
+    substeps: int = SimConfig.substeps
     lockstep_timeout: float = 2.0  # s wall
-    watchdog: float = 0.5  # s sim time
-    sonar: str = "cone"  # or "ray"
-    odom_error: float | None = None  # fraction; None: the model's
-    start: tuple[float, float, float] | None = None  # r0 pose, m m rad
+    watchdog: float = SimConfig.watchdog  # s sim time
+    sonar: str = SonarParams.mode  # "cone" or "ray"
+    odom_error: float | None = SimConfig.odom_error  # fraction; None: the model's
+    start: tuple[float, float, float] | None = SimConfig.start  # r0 pose, m m rad
     ticks: int = 0  # stop after this many ticks; 0: run until stopped
     pause_at: int = 0  # pause (and keep serving) once this tick is published; 0: never
 
