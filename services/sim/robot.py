@@ -113,6 +113,7 @@ class Robot:
         self.target_w = 0.0
         self.target_angle: float | None = None  # unwrapped body angle to turn to, rad
         self.cmd_t: float | None = None  # sim time the newest command arrived, s
+        self.held = True  # the watchdog holds the robot: no command yet, or the newest is stale
 
     @property
     def pose(self) -> tuple[float, float, float]:

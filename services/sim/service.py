@@ -60,6 +60,7 @@ class SimNode:
         self.ignored = 0  # commands for robots that do not exist
         self.stale = 0  # commands of another epoch, or for a tick not being answered now
         self.publish_errors = 0  # messages that could not be built or sent
+        self.watchdog_stops = 0  # times the watchdog stopped a robot that had been commanded
         self.bad_requests = 0  # control requests that did not decode or failed
         self.pubs = {
             r: tuple(bus.publisher(session, k(r)) for k in (keys.odom, keys.sonar, keys.truth))
@@ -179,10 +180,27 @@ class SimNode:
             if not (self.paused or self.need_publish or self.finished) and self.answered():
                 self.advance()
 
-    def advance(self) -> None:
-        """Lock-step (lock held): step on this tick's commands, publish the next tick."""
+    def step(self) -> None:
+        """Step on the pending commands, then log what the watchdog did (the user is told when
+        a robot stops for want of commands, and when commands move it again)."""
         self.sim.step(self.pending)
         self.pending.clear()
+        for robot, held, tick in self.sim.watchdog_events:
+            if held:
+                self.watchdog_stops += 1
+                log.warning(
+                    "%s: no command for %.1f s: the watchdog stops the robot (step from tick %d)",
+                    robot,
+                    self.sim.config.watchdog,
+                    tick,
+                )
+            else:
+                log.info("%s: under command (step from tick %d)", robot, tick)
+        self.sim.watchdog_events.clear()
+
+    def advance(self) -> None:
+        """Lock-step (lock held): step on this tick's commands, publish the next tick."""
+        self.step()
         self.publish()
         self.waited_since = time.monotonic()
         self.finished = _done(self)
@@ -259,7 +277,8 @@ class SimNode:
             f"tick={self.sim.tick} t={self.sim.t:.3f} epoch={self.sim.epoch} "
             f"mode={self.options.mode} paused={self.paused} robots={len(self.sim.names)} "
             f"rejected={self.rejected} ignored={self.ignored} stale={self.stale} "
-            f"bad_requests={self.bad_requests} publish_errors={self.publish_errors}"
+            f"bad_requests={self.bad_requests} publish_errors={self.publish_errors} "
+            f"watchdog_stops={self.watchdog_stops}"
         )
 
     def close(self) -> None:
@@ -332,8 +351,7 @@ def _run_realtime(svc: SimNode, stop: threading.Event) -> None:
             continue
         for item in svc.inbox.drain():
             svc.take(item)
-        svc.sim.step(svc.pending)
-        svc.pending.clear()
+        svc.step()
         svc.need_publish = True
         deadline += period
         if time.monotonic() - deadline > period:  # fell behind: do not burst to catch up

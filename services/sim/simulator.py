@@ -87,6 +87,9 @@ class Simulator:
         self.sonar_model = SonarModel(self.model.sonar, self.config.sonar)
         self._radii = np.full(self.config.robots, self.model.radius)
         self.rejected = 0
+        self.watchdog_events: list[tuple[str, bool, int]] = []
+        """(robot, held, tick): the watchdog stopped (held) or released a robot at a step from
+        ``tick``; the service logs and clears them."""
         self.epoch = _check_epoch(epoch) if epoch is not None else new_epoch()
         self.extent = _extent(self.world, self.starts, self.model.radius)
         self._build()
@@ -136,6 +139,10 @@ class Simulator:
         for r in robots:
             r.stall = r.collided = False
         stale = [r.stale(self.t, cfg.watchdog) for r in robots]
+        for r, old in zip(robots, stale, strict=True):
+            if old != r.held:  # the watchdog took hold of the robot, or let it go
+                r.held = old
+                self.watchdog_events.append((r.name, old, self.tick))
         # Bodies can close by at most 2 * max_vel * dt in a tick: if every robot is further
         # than that from everything, nothing can touch and pymunk has nothing to do.
         if self.clearance().min() > 2.0 * self.model.max_vel * cfg.dt + FREE_MARGIN:

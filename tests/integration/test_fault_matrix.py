@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import signal
 import time
 
@@ -20,6 +21,7 @@ from conftest import wait_for
 from fault_stack import (
     DT,
     MAP_SLACK,
+    RAMP_TICKS,
     REQUIRED_STOP_TICKS,
     RESTART_TICKS,
     RESUME_TICKS,
@@ -317,6 +319,14 @@ def test_sim_sigkill_restarts_in_a_new_epoch(stack):
     assert_no_collision(s, since)
 
 
+def watchdog_log(text: str, after: int) -> tuple[list[int], list[int]]:
+    """The ticks after ``after`` at which the simulator's log says its watchdog stopped r0
+    (held) and at which commands moved r0 again (released)."""
+    held = [int(k) for k in re.findall(r"r0: no command for .* \(step from tick (\d+)\)", text)]
+    released = [int(k) for k in re.findall(r"r0: under command \(step from tick (\d+)\)", text)]
+    return [k for k in held if k > after], [k for k in released if k > after]
+
+
 @pytest.mark.timeout(180)
 def test_supervisor_sigstop_router_frozen_watchdog_stops_the_robot(stack):
     """SIGSTOP of `brooks up` freezes its embedded router: no message moves, so no command
@@ -340,16 +350,28 @@ def test_supervisor_sigstop_router_frozen_watchdog_stops_the_robot(stack):
     assert first.tick - before.tick > WATCHDOG_STOP_TICKS, (
         f"the simulator ran only ticks {before.tick}-{first.tick} while the router was frozen"
     )
-    idle = [t for t in truth if t.tick <= c]
-    assert idle, f"no tick seen after SIGCONT before the first command (tick {c})"
+    # Every session's lease lapses while the router is frozen, and each reconnects on SIGCONT
+    # in its own order, so the tape may miss the first ticks after it: the simulator's log says
+    # when its watchdog held the robot and when commands moved it again.
+    held, released = watchdog_log(s.logs(("sim",), tail=20000), after=before.tick)
+    assert held and held[0] <= before.tick + WATCHDOG_TICKS + SLACK_TICKS, (
+        f"the watchdog did not stop r0 within {WATCHDOG_TICKS} ticks of tick {before.tick}: "
+        f"held at {held}\n{s.logs(('sim',))}"
+    )
+    assert released and released[0] >= before.tick + STOP_S / DT - SLACK_TICKS, (
+        f"r0 was commanded again at tick {released[:1]} while the router was frozen "
+        f"(ticks {before.tick}-{before.tick + round(STOP_S / DT)})"
+    )
+    k, j = held[0], released[0]
+    idle = [t for t in truth if k + RAMP_TICKS < t.tick <= j]  # truth j moved on the step from j-1
     moving = [(t.tick, t.v, t.w) for t in idle if abs(t.v) > STILL or abs(t.w) > STILL]
-    assert not moving, f"the robot still moved after the router froze: {moving[:5]}"
+    assert not moving, f"the robot moved while the watchdog held it (ticks {k}-{j}): {moving[:5]}"
     reach = v0 * (WATCHDOG_TICKS + SLACK_TICKS + 1) * DT + v0**2 / (2 * PEOPLEBOT.trans_decel)
     moved = math.hypot(first.x - before.x, first.y - before.y)
     assert moved <= reach + 0.01, f"moved {moved:.3f} m, the watchdog allows {reach:.3f} m"
     print(
         f"supervisor SIGSTOP: ticks {before.tick} -> {first.tick} unseen, first command {c}, "
-        f"{len(idle)} at rest before it, moved {moved:.3f} m (allowed {reach:.3f}, v0 {v0:.3f})"
+        f"held {k}-{j} by the watchdog ({len(idle)} of its ticks seen, at rest), moved {moved:.3f} m (allowed {reach:.3f}, v0 {v0:.3f})"
     )
     assert_every_tick_commanded(s, resumed, c, c + 20)
     after = s.table()

@@ -99,6 +99,19 @@ def test_watchdog_ramps_a_silent_robot_to_a_stop():
     assert s.truth("r0").v == 0.0
 
 
+def test_watchdog_events_say_when_it_holds_and_releases_a_robot():
+    """The simulator records each change: released by the first command, held 5 ticks after
+    the newest, released again by the next; the service logs them (docs/simulator.md)."""
+    s = sim(start=(-4.0, 0.0, 0.0))
+    assert s.robots["r0"].held and s.watchdog_events == []
+    drive(s, 3, v=0.5)
+    for _ in range(8):
+        s.step()
+    drive(s, 1, v=0.5)
+    assert s.watchdog_events == [("r0", False, 0), ("r0", True, 7), ("r0", False, 11)]
+    assert not s.robots["r0"].held
+
+
 def test_bad_commands_never_move_the_robot():
     s = sim()
     cmd = Command(robot="r0", tick=0, t=0.0, v=0.5)
