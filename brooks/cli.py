@@ -27,12 +27,14 @@ COMMANDS = {
     "restart": ("brooks.launch.ctl:cli_restart", "restart a service"),
     "swap": ("brooks.launch.ctl:cli_swap", "replace a running behaviour by another"),
     "down": ("brooks.launch.ctl:cli_down", "stop the whole stack"),
+    "credentials": ("brooks.launch.router:cli_credentials", "make a stack's credentials folder"),
+    "router-config": ("brooks.launch.router:cli_router_config", "print a zenohd config"),
 }
 
 
 def usage() -> str:
     """The command list ``brooks --help`` prints."""
-    rows = "\n".join(f"  {name:<10} {help_}" for name, (_, help_) in COMMANDS.items())
+    rows = "\n".join(f"  {name:<14} {help_}" for name, (_, help_) in COMMANDS.items())
     return f"usage: brooks COMMAND [ARGS...]\n\ncommands:\n{rows}\n"
 
 

@@ -106,9 +106,15 @@ class Keys:
         """Queryable (simulator): pause, resume, reset, teleport, status."""
         return f"{self.ns}/sim/control"
 
-    def supervisor(self) -> str:
-        """Queryable (supervisor): list, kill, start, restart, swap, down."""
-        return f"{self.ns}/supervisor"
+    def supervisor(self, host: str = "*") -> str:
+        """Queryable (each host's supervisor): list, kill, start, restart, swap, down; the
+        default ``*`` asks every host's."""
+        return f"{self.ns}/supervisor/{host}"
+
+    def services(self, host: str = "*") -> str:
+        """Published (each host's supervisor) every second: its service table, for readers
+        that may not query the supervisors (the dashboard); ``*``: every host's."""
+        return f"{self.ns}/services/{host}"
 
     # liveliness tokens
     def alive(self, process: str) -> str:

@@ -19,11 +19,12 @@ from brooks import bus
 from brooks.logs import setup_logging
 
 
-def parser(prog: str, description: str) -> argparse.ArgumentParser:
-    """An argument parser with the flags every service takes: ``--log-level`` and the bus's."""
+def parser(prog: str, description: str, role: str = "") -> argparse.ArgumentParser:
+    """An argument parser with the flags every service takes: ``--log-level`` and the bus's;
+    ``role``: the auth role the service logs in as (``brooks.bus.auth.ROLES``)."""
     p = argparse.ArgumentParser(prog=prog, description=description)
     p.add_argument("--log-level", default="INFO", help="DEBUG, INFO, WARNING or ERROR")
-    bus.add_bus_args(p)
+    bus.add_bus_args(p, role)
     return p
 
 

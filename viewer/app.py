@@ -140,7 +140,7 @@ def main(
 
 def build_parser() -> argparse.ArgumentParser:
     """The cli's flags: address, port, update rate and map point size, plus log and bus flags."""
-    p = node.parser("brooks viewer", __doc__.splitlines()[0])
+    p = node.parser("brooks viewer", __doc__.splitlines()[0], "viewer")
     p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
     p.add_argument(
         "--port",

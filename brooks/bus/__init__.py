@@ -4,9 +4,12 @@ Services take a ``BusConfig`` (where the router is, which namespace); ``open_ses
 into a session. ``Inbox`` decodes samples on Zenoh's thread into a queue and counts and logs
 what it rejects, so a malformed message never reaches a service's logic. Every caller writes
 ``from brooks import bus`` and ``bus.X``; the parts live in ``config`` (flags, Zenoh config,
-sessions, publishers), ``inbox``, ``query`` (ask and answer) and ``liveliness``.
+sessions, publishers), ``inbox``, ``query`` (ask and answer), ``liveliness`` and ``auth``
+(credentials, access control).
 """
 
+from brooks.bus import auth
+from brooks.bus.auth import CredentialsError
 from brooks.bus.config import (
     DEFAULT_PORT,
     LEASE_MS,
@@ -48,6 +51,7 @@ __all__ = [
     "MAX_TOKENS",
     "RUNTIME",
     "BusConfig",
+    "CredentialsError",
     "DecodeError",
     "Inbox",
     "Liveliness",
@@ -55,6 +59,7 @@ __all__ = [
     "add_bus_args",
     "alive_names",
     "answer",
+    "auth",
     "bus_from_args",
     "client_bus",
     "decode",

@@ -13,6 +13,7 @@ from typing import Any
 
 import zenoh
 
+from brooks.bus import auth
 from brooks.codec import encode
 from brooks.keys import DEFAULT_NAMESPACE, Keys, check_namespace
 
@@ -41,6 +42,8 @@ class BusConfig:
     multicast: bool = False
     overrides: dict[str, str] = field(default_factory=dict)  # raw KEY -> JSON5 value
     connect_timeout: float | None = None  # s to reach a router; None: keep trying for ever
+    credentials: str | None = None  # folder of the stack's secrets (brooks.bus.auth); None: open
+    role: str = ""  # the auth role a client logs in as (sim, behaviour, ..., operator)
 
     @property
     def keys(self) -> Keys:
@@ -58,12 +61,22 @@ class BusConfig:
             args.append("--multicast")
         for k, v in self.overrides.items():
             args += ["--cfg", f"{k}:{v}"]
+        if self.credentials:
+            args += ["--credentials", str(self.credentials)]
         return args
 
 
-def add_bus_args(parser: argparse.ArgumentParser) -> None:
-    """Add the shared Zenoh flags (as in zenoh-python's examples)."""
+def add_bus_args(parser: argparse.ArgumentParser, role: str = "") -> None:
+    """Add the shared Zenoh flags (as in zenoh-python's examples); ``role``: the auth role
+    this program logs in as when given ``--credentials``."""
+    parser.set_defaults(bus_role=role)
     g = parser.add_argument_group("zenoh")
+    g.add_argument(
+        "--credentials",
+        default=None,
+        metavar="DIR",
+        help="log in with this stack's credentials folder (docs/deployment.md)",
+    )
     g.add_argument(
         "--connect",
         action="append",
@@ -107,6 +120,8 @@ def bus_from_args(args: argparse.Namespace, parser: argparse.ArgumentParser) -> 
         namespace=args.namespace,
         multicast=args.multicast,
         overrides=overrides,
+        credentials=args.credentials,
+        role=getattr(args, "bus_role", ""),
     )
 
 
@@ -151,21 +166,40 @@ def zenoh_config(bus: BusConfig) -> zenoh.Config:
     conf.insert_json5("transport/link/tx/lease", str(LEASE_MS))
     for key, value in LIMITS.items():
         conf.insert_json5(key, value)
+    if bus.credentials:  # CredentialsError (file and reason) if a secret is missing or open
+        if bus.mode == "router":
+            settings = auth.router_settings(bus.credentials, bus.namespace)
+        else:
+            settings = auth.client_settings(bus.credentials, bus.role)
+        for key, value in settings.items():
+            conf.insert_json5(key, value)
     for key, value in bus.overrides.items():
         conf.insert_json5(key, value)
     return conf
 
 
-def router_bus(port: int, namespace: str = DEFAULT_NAMESPACE) -> BusConfig:
-    """Config of an embedded router listening on 127.0.0.1:port."""
+def router_bus(
+    port: int, namespace: str = DEFAULT_NAMESPACE, credentials: str | None = None
+) -> BusConfig:
+    """Config of an embedded router listening on 127.0.0.1:port (locked when given the
+    stack's ``credentials`` folder)."""
     return BusConfig(
-        connect=[], listen=[f"tcp/127.0.0.1:{port}"], mode="router", namespace=namespace
+        connect=[],
+        listen=[f"tcp/127.0.0.1:{port}"],
+        mode="router",
+        namespace=namespace,
+        credentials=credentials,
     )
 
 
-def client_bus(port: int, namespace: str = DEFAULT_NAMESPACE) -> BusConfig:
-    """Config of a client of the router at 127.0.0.1:port."""
-    return BusConfig(connect=[f"tcp/127.0.0.1:{port}"], namespace=namespace)
+def client_bus(
+    port: int, namespace: str = DEFAULT_NAMESPACE, credentials: str | None = None, role: str = ""
+) -> BusConfig:
+    """Config of a client of the router at 127.0.0.1:port (logged in as ``role`` when given
+    ``credentials``)."""
+    return BusConfig(
+        connect=[f"tcp/127.0.0.1:{port}"], namespace=namespace, credentials=credentials, role=role
+    )
 
 
 def peer_bus(port: int, namespace: str = DEFAULT_NAMESPACE) -> BusConfig:

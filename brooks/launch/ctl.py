@@ -16,6 +16,7 @@ from brooks import bus, node
 from brooks.launch.table import MAX_PARAMS, parse_params
 from brooks.logs import clip
 from brooks.messages import SupervisorReply, SupervisorRequest
+from brooks.messages.admin import best_reply
 
 CONNECT_TIMEOUT_S = 1.0
 """s to reach the router before saying that no stack is running."""
@@ -28,18 +29,31 @@ class NoRouter(Exception):
 
 
 def call(bus_config: bus.BusConfig, req: SupervisorRequest, timeout: float = 30.0):
-    """Send one request to ``<ns>/supervisor``; the reply, or None if no supervisor answered.
+    """Send one request to every host's supervisor (``<ns>/supervisor/*``); the reply that
+    counts (``list``: every host's rows in one reply), or None if no supervisor answered.
 
     Raises NoRouter if the router cannot be reached within ``bus_config.connect_timeout``."""
     try:
         session = bus.open_session(bus_config)
-    except Exception as exc:  # zenoh.ZError: nothing listening there
+    except bus.CredentialsError:
+        raise
+    except Exception as exc:  # zenoh.ZError: nothing listening there, or credentials refused
         raise NoRouter(str(exc)) from None
     with session:
         replies = bus.request(
             session, bus_config.keys.supervisor(), req, SupervisorReply, timeout=timeout
         )
-    return replies[0] if replies else None
+    if req.op == "list" and replies:
+        return merge_tables(replies)
+    return best_reply(replies)
+
+
+def merge_tables(replies: list[SupervisorReply]) -> SupervisorReply:
+    """One ``list`` reply with every host's rows, hosts in name order."""
+    rows = [s for r in sorted(replies, key=lambda r: r.host) for s in (r.services or [])]
+    ok = all(r.ok for r in replies)
+    message = "; ".join(f"{r.host}: {r.message}" for r in replies if not r.ok)
+    return SupervisorReply(ok=ok or bool(rows), message=message, services=rows)
 
 
 def call_interruptibly(bus_config: bus.BusConfig, req: SupervisorRequest, timeout: float):
@@ -54,6 +68,8 @@ def call_interruptibly(bus_config: bus.BusConfig, req: SupervisorRequest, timeou
             out.append(("reply", call(bus_config, req, timeout)))
         except NoRouter as exc:
             out.append(("norouter", str(exc)))
+        except bus.CredentialsError as exc:
+            out.append(("error", str(exc)))
         except Exception as exc:  # zenoh errors mid-request
             out.append(("error", str(exc)))
 
@@ -66,10 +82,11 @@ def call_interruptibly(bus_config: bus.BusConfig, req: SupervisorRequest, timeou
 
 def format_table(reply: SupervisorReply) -> str:
     """The ``brooks ps`` table of a ``list`` reply: one aligned row per service."""
-    rows = [("NAME", "KIND", "IMPL", "PID", "STATE", "RESTARTS", "UPTIME")]
+    rows = [("HOST", "NAME", "KIND", "IMPL", "PID", "STATE", "RESTARTS", "UPTIME")]
     for s in reply.services or []:
         rows.append(
             (
+                s.host or "-",
                 s.name,
                 s.kind,
                 s.impl or "-",
@@ -108,7 +125,7 @@ def _parser(command: str, needs_name: bool, needs_impl: bool) -> argparse.Argume
         default=None,
         help="shorthand for --connect tcp/127.0.0.1:PORT (the port `brooks up --port` used)",
     )
-    bus.add_bus_args(parser)
+    bus.add_bus_args(parser, "operator")
     return parser
 
 
@@ -123,6 +140,10 @@ def _run(
         args.connect = [f"tcp/127.0.0.1:{args.port}"]
     cfg = bus.bus_from_args(args, parser)
     cfg.connect_timeout = CONNECT_TIMEOUT_S
+    if cfg.credentials is None and bus.auth.has_secret(
+        bus.auth.default_dir(cfg.namespace), "operator"
+    ):
+        cfg.credentials = str(bus.auth.default_dir(cfg.namespace))  # the one `brooks up` made
     params = list(getattr(args, "param", None) or [])
     try:
         parse_params(params)
@@ -140,7 +161,8 @@ def _run(
     if kind == "norouter":
         print(
             f"brooks {command}: no Brooks stack reachable at {where} "
-            f"(is `brooks up` running? if it used --port N, add --port N here)",
+            f"(is `brooks up` running? if it used --port N, add --port N here; if it runs with "
+            f"credentials other than {cfg.credentials or 'none'}, add --credentials DIR)",
             file=sys.stderr,
         )
         return 1

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 import queue
+from dataclasses import replace
 
 import zenoh
 
@@ -29,14 +30,18 @@ OPS = ("list", "kill", "start", "restart", "swap", "down")
 def handle(sup, req: SupervisorRequest) -> SupervisorReply:
     """Carry out one request on supervisor ``sup``; never raises: every failure is
     ``ok=False`` and a short reason."""
+    host = getattr(sup, "host", "")
     try:
-        return _handle(sup, req)
-    except (KeyError, ValueError, RuntimeError) as exc:
+        return replace(_handle(sup, req), host=host)
+    except KeyError as exc:  # not a service of this host's: another supervisor may own it
         text = exc.args[0] if exc.args else str(exc)
-        return SupervisorReply(ok=False, message=clip(text))
+        return SupervisorReply(ok=False, message=clip(text), host=host, owner=False)
+    except (ValueError, RuntimeError) as exc:
+        text = exc.args[0] if exc.args else str(exc)
+        return SupervisorReply(ok=False, message=clip(text), host=host)
     except Exception as exc:  # a bug or an OS error must not take the stack down
         log.exception("supervisor request %s failed", clip(req.op, 40))
-        return SupervisorReply(ok=False, message=f"error: {clip(exc)}")
+        return SupervisorReply(ok=False, message=f"error: {clip(exc)}", host=host)
 
 
 def _handle(sup, req: SupervisorRequest) -> SupervisorReply:
@@ -67,10 +72,8 @@ def fit(reply: SupervisorReply) -> SupervisorReply:
     rows = list(reply.services or [])
     while rows and len(encode(reply)) > limit:
         rows = rows[: len(rows) * 3 // 4]
-        reply = SupervisorReply(
-            ok=reply.ok,
-            message=f"{reply.message} (table cut to {len(rows)} rows)".strip(),
-            services=rows,
+        reply = replace(
+            reply, message=f"{reply.message} (table cut to {len(rows)} rows)".strip(), services=rows
         )
     return reply
 

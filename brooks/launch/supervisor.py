@@ -3,10 +3,11 @@
 Each service is its own ``python -m brooks ...`` process with a log file named after its row
 (``<log_dir>/<service>.log``; a name is checked before any file is named after it). A crashed
 service is restarted with exponential backoff (0.5 s doubling to 10 s, reset after 30 s of
-uptime). The ``<ns>/supervisor`` queryable takes list, kill, start, restart, swap and down
-(brooks/launch/requests.py: queued on Zenoh's thread, carried out on the supervisor's, every
-request answered). Names must be rows of the table, or a registered behaviour on a robot of
-this stack.
+uptime). The ``<ns>/supervisor/<host>`` queryable takes list, kill, start, restart, swap and
+down (brooks/launch/requests.py: queued on Zenoh's thread, carried out on the supervisor's,
+every request answered). Names must be rows of the table, or a registered behaviour on a robot
+whose behaviours this host runs. Each host of a stack runs its own supervisor for its own rows
+(``brooks up --services``); each publishes its table on ``<ns>/services/<host>`` every second.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ import zenoh
 from brooks import bus
 from brooks.codec import DecodeError, decode
 from brooks.launch.ready import TokenWatch, resume_when_ready
-from brooks.launch.requests import Requests, handle
+from brooks.launch.requests import Requests, fit, handle
 from brooks.launch.table import (
     ServiceSpec,
     arbiter_required,
@@ -47,6 +48,8 @@ BACKOFF_MAX_S = 10.0
 HEALTHY_AFTER_S = 30.0
 SWAP_TIMEOUT_S = 20.0
 STOP_ORDER = ("viewer", "behaviour", "arbiter", "mapper", "sim")
+TABLE_PERIOD_S = 1.0
+"""s between two publications of the service table."""
 
 
 @dataclass
@@ -65,14 +68,29 @@ class Supervisor:
     """Owns the children. ``run(session)`` serves requests and restarts the fallen until
     ``self.stop`` is set, then shuts them all down."""
 
-    def __init__(self, bus_config: bus.BusConfig, table: list[ServiceSpec], log_dir: str | Path):
+    def __init__(
+        self,
+        bus_config: bus.BusConfig,
+        table: list[ServiceSpec],
+        log_dir: str | Path,
+        host: str = "local",
+        stack: list[ServiceSpec] | None = None,
+    ):
+        """``table``: this host's rows; ``stack``: every host's (default ``table``), which a
+        lock-step simulator waits for before it is resumed."""
         self.bus_cfg = bus_config
         self.keys = bus_config.keys
         self.log_dir = Path(log_dir)
+        self.host = check_name(host, "host name")
         for spec in table:
             check_name(spec.name, "service name")
         self.slots: dict[str, Slot] = {s.name: Slot(s) for s in table}
-        self.robots = sorted({s.robot for s in table if s.robot}, key=_robot_order)
+        self.stack = list(stack if stack is not None else table)
+        # a behaviour started live joins a robot whose behaviours or arbiter run on this host
+        self.robots = sorted(
+            {s.robot for s in table if s.robot and s.kind in ("behaviour", "arbiter")},
+            key=_robot_order,
+        )
         self.requests = Requests(self)
         self.stop = threading.Event()
         self.watch: TokenWatch | None = None  # set by run(); None: no ``silent`` state
@@ -97,6 +115,8 @@ class Supervisor:
         if slot.spec.kind == "sim" and self.session is not None and "lockstep" in args:
             # a lock-step sim starts paused: resume one started into a running stack
             running = [s.spec for s in self.slots.values() if s.state == "running"]
+            here = {s.name for s in self.slots.values()}
+            running += [s for s in self.stack if s.name not in here]  # other hosts' rows
             resume = (self.session, self.keys, running, 120.0, self.stop)
             threading.Thread(target=resume_when_ready, args=resume, daemon=True).start()
 
@@ -261,6 +281,7 @@ class Supervisor:
                         state=self.state_of(slot, now),
                         restarts=slot.restarts,
                         uptime_s=(now - slot.child.started) if alive else 0.0,
+                        host=self.host,
                     )
                 )
         return rows
@@ -280,8 +301,11 @@ class Supervisor:
 
     def run(self, session: zenoh.Session, on_ready=None) -> None:
         """Serve requests and restart the fallen until ``self.stop`` is set; then shut down."""
-        queryable = session.declare_queryable(self.keys.supervisor(), self.requests.on_query)
-        token = session.liveliness().declare_token(self.keys.alive("supervisor"))
+        queryable = session.declare_queryable(
+            self.keys.supervisor(self.host), self.requests.on_query
+        )
+        token = session.liveliness().declare_token(self.keys.alive(f"supervisor.{self.host}"))
+        table_pub = bus.publisher(session, self.keys.services(self.host))
         self.watch = TokenWatch(session, self.keys)
         self._update_wanted()
         try:
@@ -289,14 +313,25 @@ class Supervisor:
             if on_ready is not None:
                 on_ready(self)
             self.session = session
+            next_table = time.monotonic()
             while not self.stop.is_set():
                 self.requests.serve(timeout=0.1)
                 self.poll()
+                if time.monotonic() >= next_table:
+                    next_table = time.monotonic() + TABLE_PERIOD_S
+                    self.publish_table(table_pub)
         finally:
             self.shutdown()
             self.watch.undeclare()
             token.undeclare()
             queryable.undeclare()
+
+    def publish_table(self, pub) -> None:
+        """Put this host's table (a ``list`` reply) for the dashboard; a failure is logged."""
+        try:
+            bus.put(pub, fit(SupervisorReply(ok=True, services=self.table(), host=self.host)))
+        except Exception as exc:  # the router is away: the next period tries again
+            log.debug("service table not published: %s", clip(exc))
 
     def _required(self, robot: str) -> list[str]:
         """The behaviour names ``robot``'s arbiter requires."""

@@ -44,6 +44,7 @@ class StackOptions:
     mapper: bool = True
     viewer: bool = True
     viewer_port: int = 8080
+    viewer_host: str = "127.0.0.1"  # the dashboard's bind address; beyond loopback it is locked
     lockstep_timeout: float = SimOptions.lockstep_timeout
     pause_at: int = 0  # the sim pauses once this tick is published (brooks run, lock-step)
 
@@ -206,7 +207,10 @@ def build_table(opts: StackOptions) -> list[ServiceSpec]:
             arbiter += ("--require", ",".join(required))
         table.append(ServiceSpec(scoped("arbiter", robot), "arbiter", arbiter, robot))
     if opts.viewer:
-        table.append(ServiceSpec("viewer", "viewer", ("viewer", "--port", str(opts.viewer_port))))
+        viewer = ("viewer", "--port", str(opts.viewer_port))
+        if opts.viewer_host != "127.0.0.1":
+            viewer += ("--host", opts.viewer_host)
+        table.append(ServiceSpec("viewer", "viewer", viewer))
     return table
 
 

@@ -1,10 +1,18 @@
-"""``brooks up``: an embedded Zenoh router (or a given one), then the whole stack, supervised."""
+"""``brooks up``: an embedded Zenoh router (or a given one), then the stack, supervised.
+
+Access control is on by default: ``brooks up`` makes (or reuses) the stack's credentials folder,
+locks its embedded router with them and hands them to its children; ``--insecure`` runs open.
+Across hosts each host runs ``brooks up --connect ROUTER --services ...`` for its own part of
+the same stack (docs/deployment.md).
+"""
 
 from __future__ import annotations
 
 import argparse
 import logging
 import math
+import re
+import socket
 import sys
 import threading
 from dataclasses import replace
@@ -19,6 +27,7 @@ from brooks.launch.table import (
     DEFAULT_BEHAVIOURS,
     StackOptions,
     build_table,
+    check_name,
     check_params,
     spec_params,
 )
@@ -42,31 +51,49 @@ def main(
     namespace: str = "brooks",
     log_dir: str | Path = "logs",
     stop=None,
+    credentials: str | None = None,
+    services: tuple[str, ...] = (),
+    host: str = "local",
 ) -> int:
-    """Run the stack until ``stop`` is set (or SIGINT/SIGTERM, or ``brooks down``)."""
+    """Run the stack until ``stop`` is set (or SIGINT/SIGTERM, or ``brooks down``).
+
+    ``credentials``: the stack's folder (None: no authentication, no access control);
+    ``services``: the kinds or names of this host's rows (empty: all); ``host``: this
+    supervisor's name in ``brooks ps``."""
     router = None
     if connect:
-        client = bus.BusConfig(connect=connect, namespace=namespace)
+        client = bus.BusConfig(
+            connect=connect, namespace=namespace, credentials=credentials, role="supervisor"
+        )
     else:
         try:
-            router = bus.open_session(bus.router_bus(port, namespace))
+            router = bus.open_session(bus.router_bus(port, namespace, credentials))
+        except bus.CredentialsError as exc:
+            print(f"brooks up: {exc}", file=sys.stderr, flush=True)
+            return 1
         except Exception as exc:  # zenoh.ZError: the port is taken (or not ours to bind)
             print(busy_port_message(port, exc), file=sys.stderr, flush=True)
             return 1
-        client = bus.client_bus(port, namespace)
+        client = bus.client_bus(port, namespace, credentials, "supervisor")
         log.info("embedded Zenoh router on tcp/127.0.0.1:%d", port)
-    table = build_table(opts)
-    sup = Supervisor(client, table, log_dir)
+    stack = build_table(opts)
+    table = select_services(stack, services)
+    sup = Supervisor(client, table, log_dir, host=host, stack=stack)
     if stop is not None:
         threading.Thread(target=lambda: (stop.wait(), sup.stop.set()), daemon=True).start()
     try:
         try:  # a bounded wait, so a missing --connect router is reported, and Ctrl-C works
             session = bus.open_session(replace(client, connect_timeout=CONNECT_TIMEOUT_S))
+        except bus.CredentialsError as exc:
+            print(f"brooks up: {exc}", file=sys.stderr, flush=True)
+            return 1
         except Exception:  # zenoh.ZError: nothing answered there in time
             where = ", ".join(client.connect)
+            locked = f" (or it refused the credentials in {credentials})" if credentials else ""
             print(
                 f"brooks up: no Zenoh router reachable at {where} within "
-                f"{CONNECT_TIMEOUT_S:.0f} s; start one, or leave out --connect to embed one",
+                f"{CONNECT_TIMEOUT_S:.0f} s{locked}; start one, or leave out --connect to "
+                f"embed one",
                 file=sys.stderr,
                 flush=True,
             )
@@ -83,10 +110,11 @@ def main(
                         f"(logs in {log_dir}/; Ctrl-C to stop)",
                         flush=True,
                     )
-                if opts.mode == "lockstep":
+                if opts.mode == "lockstep" and any(s.kind == "sim" for s in table):
+                    # the host that runs the simulator resumes it once every host's rows are up
                     threading.Thread(
                         target=resume_when_ready,
-                        args=(session, client.keys, table, 120.0, sup.stop),
+                        args=(session, client.keys, stack, 120.0, sup.stop),
                         daemon=True,
                     ).start()
 
@@ -96,6 +124,52 @@ def main(
             router.close()
     log.info("all services stopped")
     return 0
+
+
+SERVICE_KINDS = ("sim", "mapper", "behaviour", "arbiter", "viewer")
+"""What ``--services`` chooses by kind (``behaviours`` also works); a row name chooses itself."""
+
+
+def select_services(stack: list, chosen: tuple[str, ...]) -> list:
+    """This host's rows of ``stack``: those whose kind or name is in ``chosen`` (all when it
+    is empty); ValueError for a word that names no kind and no row."""
+    if not chosen:
+        return list(stack)
+    words = {"behaviours" if w == "behaviour" else w for w in chosen}
+    names = {s.name for s in stack}
+    unknown = sorted(w for w in words if w not in names and w not in (*SERVICE_KINDS, "behaviours"))
+    if unknown:
+        raise ValueError(
+            f"--services: {', '.join(unknown)}: not a kind ({', '.join(SERVICE_KINDS)}) or a "
+            f"service of this stack"
+        )
+    kinds = {("behaviour" if w == "behaviours" else w) for w in words}
+    return [s for s in stack if s.kind in kinds or s.name in words]
+
+
+def stack_credentials(args, parser, embedded: bool) -> str | None:
+    """The credentials folder ``brooks up`` uses: None with ``--insecure`` (after a warning);
+    else ``--credentials`` or the default, created when this host embeds the router (a
+    folder given for a router elsewhere must already hold the stack's secrets)."""
+    if args.insecure:
+        if args.credentials:
+            parser.error("give --credentials or --insecure, not both")
+        print(
+            "brooks up: --insecure: no authentication and no access control; anyone who "
+            "reaches the router can drive the robot",
+            file=sys.stderr,
+            flush=True,
+        )
+        return None
+    folder = args.credentials or str(bus.auth.default_dir(args.namespace))
+    if embedded:
+        bus.auth.create(folder)
+    elif not bus.auth.has_secret(folder, "supervisor"):
+        parser.error(
+            f"--credentials {folder}: no stack credentials there; copy the folder the router's "
+            f"host made (brooks credentials DIR), or pass --insecure for an open router"
+        )
+    return folder
 
 
 def busy_port_message(port: int, exc: Exception) -> str:
@@ -222,13 +296,70 @@ def cli(argv: list[str]) -> int:
     parser.add_argument("--no-viewer", action="store_true")
     parser.add_argument("--log-dir", default="logs")
     parser.add_argument("--log-level", default="INFO", help="DEBUG, INFO, WARNING or ERROR")
+    parser.add_argument(
+        "--credentials",
+        default=None,
+        metavar="DIR",
+        help=f"the stack's credentials folder (default ${bus.auth.ENV} or "
+        "~/.config/brooks/credentials/NAMESPACE; made if absent when the router is embedded)",
+    )
+    parser.add_argument(
+        "--insecure", action="store_true", help="no authentication, no access control (warned)"
+    )
+    parser.add_argument(
+        "--services",
+        default=None,
+        metavar="LIST",
+        help="run only these rows on this host: kinds (sim, mapper, behaviours, arbiter, viewer) "
+        "or service names, comma separated (default all)",
+    )
+    parser.add_argument(
+        "--host",
+        type=lambda v: check_name(v, "host name"),
+        default=None,
+        help="this supervisor's name in brooks ps (default: the machine's host name)",
+    )
+    parser.add_argument(
+        "--viewer-host", default="127.0.0.1", help="address the dashboard binds (default loopback)"
+    )
     args = parser.parse_args(argv)
     try:
         check_namespace(args.namespace)
     except ValueError as exc:
         parser.error(str(exc))
-    opts = options_from_args(args, parser, viewer=not args.no_viewer, viewer_port=args.viewer_port)
-    return node.run(args, main, opts, args.port, args.connect, args.namespace, args.log_dir)
+    opts = options_from_args(
+        args,
+        parser,
+        viewer=not args.no_viewer,
+        viewer_port=args.viewer_port,
+        viewer_host=args.viewer_host,
+    )
+    services = tuple(w for w in (args.services or "").split(",") if w)
+    try:
+        select_services(build_table(opts), services)
+    except ValueError as exc:
+        parser.error(str(exc))
+    credentials = stack_credentials(args, parser, embedded=not args.connect)
+    host = args.host or default_host()
+    return node.run(
+        args,
+        main,
+        opts,
+        args.port,
+        args.connect,
+        args.namespace,
+        args.log_dir,
+        credentials=credentials,
+        services=services,
+        host=host,
+    )
+
+
+def default_host() -> str:
+    """The machine's host name as a key chunk (characters outside ``[A-Za-z0-9_.-]`` become
+    ``-``), ``local`` if nothing is left."""
+    name = re.sub(r"[^A-Za-z0-9_.-]", "-", socket.gethostname())[:64].strip("-")
+    return name or "local"
 
 
 if __name__ == "__main__":

@@ -39,6 +39,7 @@ class ServiceInfo:
     )
     restarts: int
     uptime_s: float
+    host: str = ""  # the supervisor (``brooks up --host``) that runs it
 
 
 @message
@@ -60,3 +61,15 @@ class SupervisorReply:
     ok: bool
     message: str = ""
     services: list[ServiceInfo] | None = None
+    host: str = ""  # the supervisor that answers
+    owner: bool = True  # False: the named service is not this supervisor's (another host's)
+
+
+def best_reply(replies: list[SupervisorReply]) -> SupervisorReply | None:
+    """The answer that counts when several supervisors (one per host) answer one request: an
+    ``ok`` one from the owner of the service, else the owner's refusal, else any refusal."""
+    for test in (lambda r: r.ok and r.owner, lambda r: r.owner, lambda r: True):
+        for r in replies:
+            if test(r):
+                return r
+    return None

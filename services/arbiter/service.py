@@ -165,7 +165,9 @@ def main(
 def cli(argv: list[str]) -> int:
     """``brooks arbiter [--robot r0] [--deadline S] [--require NAME[,NAME...]]``; bad flags
     exit 2."""
-    parser = node.parser("brooks arbiter", "resolve the behaviours' desires into commands")
+    parser = node.parser(
+        "brooks arbiter", "resolve the behaviours' desires into commands", "arbiter"
+    )
     parser.add_argument("--robot", default="r0")
     parser.add_argument(
         "--deadline",

@@ -261,7 +261,9 @@ def main(
 
 def cli(argv: list[str]) -> int:
     """``brooks behaviour IMPL ...``; unknown IMPL or bad flags exit 2."""
-    parser = node.parser("brooks behaviour", "run one registered behaviour as a service")
+    parser = node.parser(
+        "brooks behaviour", "run one registered behaviour as a service", "behaviour"
+    )
     parser.add_argument("impl", help=f"registered behaviour ({', '.join(registered())})")
     parser.add_argument("--name", default="", help="service name (default IMPL)")
     parser.add_argument("--robot", default="r0", help="the robot it drives")

@@ -99,7 +99,7 @@ def cli(argv: list[str]) -> int:
     p.add_argument(
         "--timeout", type=node.positive(float), default=5.0, help="s to wait for the mapper"
     )
-    bus.add_bus_args(p)
+    bus.add_bus_args(p, "viewer")
     args = parser.parse_args(argv)
     if args.cmd == "save":
         return cmd_save(args, bus.bus_from_args(args, p))

@@ -156,7 +156,7 @@ default is the field's)."""
 
 def cli(argv: list[str]) -> int:
     """``brooks mapper ...``; bad flags exit 2."""
-    parser = node.parser("brooks mapper", __doc__.split("\n\n")[1])
+    parser = node.parser("brooks mapper", __doc__.split("\n\n")[1], "mapper")
     parser.add_argument("--robot", default=MapperOptions.robot)
     for field, kind, text in POSITIVE_FLAGS:
         default = getattr(MapperOptions, field)

@@ -64,7 +64,7 @@ def _start(text: str) -> tuple[float, float, float]:
 
 def parser() -> argparse.ArgumentParser:
     """``brooks sim``'s flags: every ``SimOptions`` field, the log level and the bus's."""
-    p = node.parser("brooks sim", "The Brooks simulator service (docs/simulator.md).")
+    p = node.parser("brooks sim", "The Brooks simulator service (docs/simulator.md).", "sim")
     d = SimOptions()
     p.add_argument("--map", default=d.map, help="built-in arena, octagon, square or a .map path")
     p.add_argument("--model", choices=sorted(MODELS), default=d.model)
