@@ -7,10 +7,13 @@
 
 from __future__ import annotations
 
+import atexit
 import os
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 import uuid
 from pathlib import Path
@@ -20,6 +23,20 @@ import pytest
 from brooks import bus
 from brooks.messages import ArbiterStatus, BehaviourStatus, Clock, Command, Odom, Truth
 from brooks.procs import Child, free_port
+
+CREDENTIALS = Path(tempfile.mkdtemp(prefix="brooks-credentials-"))
+"""The credentials folder of every ``brooks up`` a test starts (``BROOKS_CREDENTIALS`` points
+here for the whole run, so tests never write into ``~/.config``); test sessions that join such
+a stack log in as the operator (``operator_bus``)."""
+bus.auth.create(CREDENTIALS)
+atexit.register(shutil.rmtree, CREDENTIALS, True)
+os.environ[bus.auth.ENV] = str(CREDENTIALS)
+
+
+def operator_bus(port: int, namespace: str) -> bus.BusConfig:
+    """A client of a locked ``brooks up`` on 127.0.0.1:port, logged in as the operator."""
+    return bus.client_bus(port, namespace, str(CREDENTIALS), "operator")
+
 
 CORPUS = Path(__file__).resolve().parents[2] / "shared" / "maps"
 """The external MobileSim map corpus (GPL data, read in place): ``../shared/maps`` beside the
@@ -126,7 +143,7 @@ class UpStack:
             stderr=subprocess.STDOUT,
             stdin=subprocess.DEVNULL,
         )
-        self.bus = bus.client_bus(self.port, self.ns)
+        self.bus = operator_bus(self.port, self.ns)
         self.keys = self.bus.keys
         self.session = bus.open_session(self.bus)
         self.cmds = bus.Inbox(Command)

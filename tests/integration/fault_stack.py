@@ -27,6 +27,8 @@ import urllib.request
 import uuid
 from pathlib import Path
 
+from conftest import operator_bus
+
 from brooks import bus
 from brooks.messages import (
     ArbiterStatus,
@@ -121,7 +123,7 @@ class FaultStack:
             stderr=subprocess.STDOUT,
             stdin=subprocess.DEVNULL,
         )
-        self.bus_cfg = bus.client_bus(self.port, self.ns)
+        self.bus_cfg = operator_bus(self.port, self.ns)
         self.keys = self.bus_cfg.keys
         self.session = bus.open_session(self.bus_cfg)
         self.tape = Tape()

@@ -371,7 +371,8 @@ def test_supervisor_sigstop_router_frozen_watchdog_stops_the_robot(stack):
     assert moved <= reach + 0.01, f"moved {moved:.3f} m, the watchdog allows {reach:.3f} m"
     print(
         f"supervisor SIGSTOP: ticks {before.tick} -> {first.tick} unseen, first command {c}, "
-        f"held {k}-{j} by the watchdog ({len(idle)} of its ticks seen, at rest), moved {moved:.3f} m (allowed {reach:.3f}, v0 {v0:.3f})"
+        f"held {k}-{j} by the watchdog ({len(idle)} of its ticks seen, at rest), "
+        f"moved {moved:.3f} m (allowed {reach:.3f}, v0 {v0:.3f})"
     )
     assert_every_tick_commanded(s, resumed, c, c + 20)
     after = s.table()
