@@ -6,7 +6,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 ARGS ?=
 
-.PHONY: run test lint format bench browser clean
+.PHONY: run test lint format bench browser zenohd clean
 
 $(STAMP): pyproject.toml
 	python3 -m venv $(VENV)
@@ -17,12 +17,17 @@ $(STAMP): pyproject.toml
 run: $(STAMP)
 	$(VENV)/bin/brooks up $(ARGS)
 
-test: $(STAMP) browser
+test: $(STAMP) browser zenohd
 	$(PY) -m ruff check .
 	$(PY) -m pytest $(ARGS)
 
 browser:
 	@bash scripts/install-chromium.sh
+
+# zenohd from crates.io, built once per machine (about 9-15 minutes on 2 cores), then cached.
+# Without cargo the router tests skip, except under CI=true, where the build must succeed.
+zenohd:
+	@bash scripts/install-zenohd.sh >/dev/null || [ "$$CI" != "true" ]
 
 lint: $(STAMP)
 	$(PY) -m ruff check .
