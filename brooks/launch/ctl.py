@@ -82,11 +82,10 @@ def call_interruptibly(bus_config: bus.BusConfig, req: SupervisorRequest, timeou
 
 def format_table(reply: SupervisorReply) -> str:
     """The ``brooks ps`` table of a ``list`` reply: one aligned row per service."""
-    rows = [("HOST", "NAME", "KIND", "IMPL", "PID", "STATE", "RESTARTS", "UPTIME")]
+    rows = [("NAME", "KIND", "IMPL", "PID", "STATE", "RESTARTS", "UPTIME", "HOST")]
     for s in reply.services or []:
         rows.append(
             (
-                s.host or "-",
                 s.name,
                 s.kind,
                 s.impl or "-",
@@ -94,6 +93,7 @@ def format_table(reply: SupervisorReply) -> str:
                 s.state,
                 str(s.restarts),
                 f"{s.uptime_s:.0f}s" if s.pid else "-",
+                s.host or "-",
             )
         )
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
