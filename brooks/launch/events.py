@@ -34,6 +34,7 @@ from brooks.launch.ready import sim_control
 from brooks.launch.scenario import Event
 from brooks.launch.tablewatch import TableWatch
 from brooks.messages import SupervisorReply, SupervisorRequest
+from brooks.messages.admin import best_reply
 
 log = logging.getLogger("brooks.run")
 
@@ -197,13 +198,13 @@ class EventDriver:
         return True, reply.message
 
     def _ask(self, req: SupervisorRequest) -> SupervisorReply:
-        """One request to ``<ns>/supervisor``, as ``brooks kill|start|...`` sends it: the work is
+        """One request to ``<ns>/supervisor/*``, as ``brooks kill|start|...`` sends it: the work is
         done on the supervisor's own thread, so the processes it starts are its children for
         good (a child gets SIGTERM when the thread that started it ends: PR_SET_PDEATHSIG)."""
         replies = bus.request(
             self.session, self.keys.supervisor(), req, SupervisorReply, REQUEST_TIMEOUT_S
         )
-        return replies[0] if replies else SupervisorReply(ok=False, message="no answer")
+        return best_reply(replies) or SupervisorReply(ok=False, message="no answer")
 
     def _signal(self, e: Event) -> tuple[bool, str]:
         rows = {r.name: r for r in self.sup.table()}
