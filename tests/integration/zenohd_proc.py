@@ -53,7 +53,8 @@ def wait_port(host: str, port: int, timeout: float = 20.0, netns: str | None = N
 
 class Zenohd:
     """One zenohd process for one stack: ``listen`` endpoints, ``namespace``'s ACL when given
-    ``credentials``; its log in ``tmp/zenohd.log``; ``netns``: run inside that namespace."""
+    ``credentials``; its log in ``tmp/zenohd.log``; ``netns``: run inside that namespace;
+    ``tls``: router_config's ``transport/link/tls`` entries (for ``tls/`` endpoints)."""
 
     def __init__(
         self,
@@ -64,11 +65,12 @@ class Zenohd:
         host: str = "127.0.0.1",
         netns: str | None = None,
         listen: list[str] | None = None,
+        tls: dict[str, str] | None = None,
     ):
         self.tmp, self.port, self.host, self.netns = Path(tmp), port, host, netns
         self.listen = listen or [f"tcp/{host}:{port}"]
         self.config = self.tmp / "zenohd.json5"
-        conf = router_config(self.listen, namespace, credentials)
+        conf = router_config(self.listen, namespace, credentials, tls)
         self.config.write_text(json.dumps(conf, indent=2))
         self.log_path = self.tmp / "zenohd.log"
         self.proc: subprocess.Popen | None = None
