@@ -2,11 +2,16 @@
 
 Every request is a Zenoh ``get`` with a short timeout, run from viser's GUI thread pool (never
 from a Zenoh callback, never from the render loop), and answers a one-line text for the user.
+On a locked stack the viewer's own role may not ask the supervisors or ``sim/control``, so the
+requests go on a session logged in as the operator (``operator_session``) when the credentials
+folder holds ``operator.secret``; on an open stack, on the viewer's own session. Several hosts'
+supervisors answer one request: ``best_reply`` picks the one that counts.
 """
 
 from __future__ import annotations
 
 import logging
+from dataclasses import replace
 
 import zenoh
 from brooks.viewer.text import cell
@@ -14,6 +19,7 @@ from brooks.viewer.text import cell
 from brooks import bus
 from brooks.keys import Keys
 from brooks.messages import Reply, SimControl, SupervisorReply, SupervisorRequest
+from brooks.messages.admin import best_reply
 
 log = logging.getLogger("brooks.viewer")
 
@@ -47,7 +53,13 @@ class Actions:
         return f"sim {op}: {'ok' if r.ok else 'refused'} {cell(r.message, MESSAGE)}".strip()
 
     def supervise(self, op: str, name: str = "", impl: str = "") -> SupervisorReply | None:
-        """One supervisor request; None when no supervisor answers."""
+        """One supervisor request; the answer that counts (``best_reply``) of every host's
+        supervisor, None when none answers."""
+        replies = self._ask_supervisors(op, name, impl)
+        return best_reply(replies)
+
+    def _ask_supervisors(self, op: str, name: str = "", impl: str = "") -> list[SupervisorReply]:
+        """Every supervisor's answer to one request (none on a bus error)."""
         try:
             replies = bus.request(
                 self.session,
@@ -58,15 +70,14 @@ class Actions:
             )
         except zenoh.ZError as exc:
             log.warning("supervisor %s failed: %s", op, exc)
-            return None
-        return replies[0] if replies else None
+            return []
+        return replies
 
     def service_name(self, behaviour: str, robot: str = "r0") -> str:
         """The supervisor's service running ``behaviour`` on ``robot``: ``avoid`` for r0,
         ``avoid.r1`` for r1 (the supervisor's naming); the plain name if none is listed."""
         want = behaviour if robot in ("", "r0") else f"{behaviour}.{robot}"
-        reply = self.supervise("list")
-        names = {s.name for s in (reply.services or [])} if reply is not None else set()
+        names = {s.name for r in self._ask_supervisors("list") for s in (r.services or [])}
         return want if want in names or behaviour not in names else behaviour
 
     def behaviour(self, op: str, behaviour: str, impl: str = "", robot: str = "r0") -> str:
@@ -77,3 +88,12 @@ class Actions:
             return f"{op} {behaviour}: no supervisor answered"
         answer = cell(reply.message, MESSAGE)
         return f"{op} {cell(name)}: {'ok' if reply.ok else 'refused'} {answer}".strip()
+
+
+def operator_session(bus_cfg: bus.BusConfig):
+    """A session logged in as the operator when ``bus_cfg``'s credentials folder holds
+    ``operator.secret`` (the caller closes it); None otherwise (an open stack, or a folder
+    without the operator's secret: the buttons then use the viewer's own session)."""
+    if not bus_cfg.credentials or not bus.auth.has_secret(bus_cfg.credentials, "operator"):
+        return None
+    return bus.open_session(replace(bus_cfg, role="operator"))

@@ -3,6 +3,11 @@
 Joins at any time: it subscribes to the stack's topics, asks the simulator for the world and the
 mapper for the map so far, then redraws at most ``--rate`` Hz whatever the sim's speed. It only
 listens and asks; it never holds a controller token, so the lock-step simulator never waits on it.
+
+Its buttons (sim pause/resume/reset, behaviour kill/start/restart/swap) ask on a second session
+logged in as the operator when the credentials folder holds ``operator.secret`` (the viewer's
+own role may not). Bound beyond loopback (``--host`` other than 127.0.0.1, localhost, ::1) the
+page is read-only until a browser's user types the operator's secret (``brooks.viewer.gate``).
 """
 
 from __future__ import annotations
@@ -14,8 +19,9 @@ import time
 from dataclasses import dataclass
 
 import viser
-from brooks.viewer.actions import Actions
+from brooks.viewer.actions import Actions, operator_session
 from brooks.viewer.feed import ViewerNode
+from brooks.viewer.gate import Gate, beyond_loopback
 from brooks.viewer.panel import Panel
 from brooks.viewer.scene import FOLLOW_HEIGHT, FOV, Scene
 from brooks.viewer.state import StackState
@@ -59,10 +65,19 @@ class Viewer:
         self.server = viser.ViserServer(host=options.host, port=options.port, verbose=False)
         self.server.gui.configure_theme(control_width="large", show_share_button=False)
         self.scene = Scene(self.server, options.point_size)
-        self.panel = Panel(self.server, self.scene, Actions(session, bus_cfg.keys), self.state)
+        self.operator = operator_session(bus_cfg)  # None: the buttons use the viewer's session
+        actions = Actions(self.operator or session, bus_cfg.keys)
+        self.gate = make_gate(bus_cfg, options.host)
+        self.panel = Panel(self.server, self.scene, actions, self.state, self.gate)
         self._framed = False
         self.render_failures = 0
-        self.server.on_client_connect(lambda c: place_camera(c, self.scene))
+        self.server.on_client_connect(self._connected)
+        self.server.on_client_disconnect(self.panel.client_left)
+
+    def _connected(self, client: viser.ClientHandle) -> None:
+        """A new browser: its camera over the world, its own lock controls if locked."""
+        place_camera(client, self.scene)
+        self.panel.client_connected(client)
 
     @property
     def url(self) -> str:
@@ -116,9 +131,25 @@ class Viewer:
         worker.join(2.0)
 
     def close(self) -> None:
-        """Undeclare the node's subscriptions and stop the web server."""
+        """Undeclare the node's subscriptions, stop the web server, close the operator's
+        session."""
         self.node.close()
         self.server.stop()
+        if self.operator is not None:
+            self.operator.close()
+
+
+def make_gate(bus_cfg: bus.BusConfig, host: str) -> Gate:
+    """The buttons' lock for a dashboard bound to ``host``: locked beyond loopback, unlocked by
+    the operator's password when the credentials folder holds ``operator.secret``."""
+    locked = beyond_loopback(host)
+    secret = None
+    if locked and bus_cfg.credentials and bus.auth.has_secret(bus_cfg.credentials, "operator"):
+        secret = bus.auth.secret(bus_cfg.credentials, "operator")[1]
+    if locked:
+        how = "type the operator secret to unlock" if secret else "no operator secret: read-only"
+        log.warning("dashboard bound to %s (beyond loopback): buttons locked, %s", host, how)
+    return Gate(secret, locked)
 
 
 def main(

@@ -3,9 +3,12 @@
 Zenoh callbacks only decode, check and queue (one ``brooks.bus.Inbox`` per topic, so each
 topic's own size limit and message type apply before anything is parsed); the queue is bounded,
 and a message that finds it full is dropped and counted. One worker thread folds queued messages
-into the ``StackState``. Requests (world, robot info, map snapshots, the supervisor's ``list``)
-run on a second thread with short timeouts, never on Zenoh's threads and never on the worker,
-so a missing simulator or supervisor cannot hold up the live data.
+into the ``StackState``. Requests (world, robot info, map snapshots) run on a second thread
+with short timeouts, never on Zenoh's threads and never on the worker, so a missing simulator
+cannot hold up the live data. The supervisors' tables are not asked for (the viewer's role may
+not query ``<ns>/supervisor/*`` on a locked stack): each host's supervisor puts its table on
+``<ns>/services/<host>`` every second, the feed subscribes to them all, and a host's table
+older than ``SERVICES_STALE`` s is dropped.
 """
 
 from __future__ import annotations
@@ -13,7 +16,6 @@ from __future__ import annotations
 import logging
 import queue
 import threading
-import time
 
 import zenoh
 from brooks.viewer.state import StackState
@@ -27,18 +29,17 @@ log = logging.getLogger("brooks.viewer")
 
 QUEUE_MAX = 4096
 """Messages waiting for the worker; more are dropped (the worker is far faster than the sim)."""
-SERVICES_PERIOD = 2.0
-"""s between the supervisor ``list`` requests that feed the panel's health line."""
-SUPERVISOR_TIMEOUT = 1.0
-"""s to wait for the supervisor's ``list``; two misses in a row mean "no supervisor"."""
+SERVICES_STALE = 3.0
+"""s after which a host's table is dropped: its supervisor puts one every second, so three
+missed tables in a row mean that supervisor is gone (or cut off)."""
 
 
 class ViewerNode:
-    """The dashboard's Zenoh adapter: subscribes to the stack, feeds a StackState, and fetches
-    world, robot info, snapshots and the supervisor's table.
+    """The dashboard's Zenoh adapter: subscribes to the stack (the supervisors' tables too),
+    feeds a StackState, and fetches world, robot info and snapshots.
 
     Requests are retried every ``retry`` s until answered, so the dashboard can join a stack at
-    any time; the supervisor is asked every ``services_period`` s.
+    any time; tables older than ``services_stale`` s are dropped at the same pace.
     """
 
     TOPICS = (
@@ -49,6 +50,7 @@ class ViewerNode:
         ("*/map/points", messages.MapPoints),
         ("*/map/lines", messages.MapLines),
         ("*/arbiter/status", messages.ArbiterStatus),
+        ("services/*", messages.SupervisorReply),
     )
 
     def __init__(
@@ -58,12 +60,12 @@ class ViewerNode:
         state: StackState,
         retry: float = 1.0,
         query_timeout: float = 0.5,
-        services_period: float = SERVICES_PERIOD,
+        services_stale: float = SERVICES_STALE,
         queue_max: int = QUEUE_MAX,
     ):
         self.session, self.keys, self.state = session, keys, state
         self.retry, self.query_timeout = retry, query_timeout
-        self.services_period = services_period
+        self.services_stale = services_stale
         self.queue: queue.Queue = queue.Queue(maxsize=queue_max)
         self.dropped = 0  # messages that found the queue full
         self.inboxes = {}
@@ -73,7 +75,6 @@ class ViewerNode:
             inbox.on_message = self._handler(inbox, topic)
             self.inboxes[topic] = inbox
             self.subs.append(session.declare_subscriber(f"{keys.ns}/{topic}", inbox))
-        self._misses = 0
 
     def _handler(self, inbox: bus.Inbox, topic: str):
         """The on_message of one topic's inbox: check the key names the message's robot, queue."""
@@ -108,13 +109,9 @@ class ViewerNode:
         asker.join(5.0)
 
     def _ask_loop(self, stop: threading.Event) -> None:
-        next_services = 0.0
         while not stop.is_set():
             self.poll()
-            now = time.monotonic()
-            if now >= next_services:
-                next_services = now + self.services_period
-                self.poll_services()
+            self.state.expire_services(self.services_stale)
             stop.wait(self.retry)
 
     def poll(self) -> None:
@@ -130,28 +127,6 @@ class ViewerNode:
             self._ask(self.keys.robot_info(name), messages.RobotInfo)
         for name in need_snap:
             self._ask(self.keys.map_snapshot(name), messages.MapSnapshot)
-
-    def poll_services(self) -> None:
-        """The supervisor's table for the panel's health line; two misses clear it."""
-        try:
-            replies = bus.request(
-                self.session,
-                self.keys.supervisor(),
-                messages.SupervisorRequest(op="list"),
-                messages.SupervisorReply,
-                timeout=SUPERVISOR_TIMEOUT,
-            )
-        except zenoh.ZError as exc:  # session closing
-            log.debug("supervisor list failed: %s", exc)
-            replies = []
-        reply = next((r for r in replies if r.ok), None)
-        if reply is not None:
-            self._misses = 0
-            self.state.apply(self.keys.supervisor(), reply)
-            return
-        self._misses += 1
-        if self._misses >= 2:
-            self.state.no_supervisor()
 
     def _ask(self, key: str, expected: type) -> None:
         limit = max_bytes(expected)

@@ -3,7 +3,9 @@
 ``Panel.update(snap)`` runs on the render loop and writes a GUI value only when its text
 changed (the text itself comes from ``brooks.viewer.text``); the plots are re-sent at most
 ``PLOT_PERIOD`` s apart. Button callbacks run on viser's thread pool and call
-``brooks.viewer.actions``.
+``brooks.viewer.actions`` only if the ``brooks.viewer.gate.Gate`` allows the browser that
+clicked; a dashboard that listens beyond loopback adds an "Operator" folder where each browser
+(its own per-client GUI) types the operator's secret to unlock its buttons.
 The behaviour controls follow the chosen robot's behaviours (the arbiter's rows and the
 supervisor's behaviour services), at most ``MAX_BEHAVIOURS`` of them, so a flood of names
 cannot grow the page.
@@ -18,6 +20,7 @@ import time
 import numpy as np
 import viser
 from brooks.viewer.actions import Actions
+from brooks.viewer.gate import Gate
 from brooks.viewer.scene import LAYERS, Scene
 from brooks.viewer.state import MAX_BEHAVIOURS, Snapshot
 from brooks.viewer.text import behaviour_text, clock_text, health_text
@@ -31,6 +34,14 @@ LABEL = 40
 """Characters of a behaviour name in a folder or button label."""
 
 log = logging.getLogger("brooks.viewer")
+
+MASK = (
+    "<style>.mantine-Flex-root:has(label[for='UUID']) input"
+    " { -webkit-text-security: disc; text-security: disc; }</style>"
+)
+"""CSS masking the secret field's characters (UUID: the field's id) where the browser supports
+it (Chromium, Safari, Firefox); viser has no password input, and the server empties the field
+as soon as the secret is read."""
 
 PLOT_PERIOD = 1.0
 """s (wall) between plot updates: each re-sends the whole minute shown."""
@@ -60,17 +71,27 @@ def plot_arrays(r) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:
 class Panel:
     """Builds the GUI once and keeps it current."""
 
-    def __init__(self, server: viser.ViserServer, scene: Scene, actions: Actions, state):
+    def __init__(
+        self,
+        server: viser.ViserServer,
+        scene: Scene,
+        actions: Actions,
+        state,
+        gate: Gate | None = None,
+    ):
         self.server, self.scene, self.actions, self.state = server, scene, actions, state
+        self.gate = gate or Gate(None, beyond_loopback=False)
         gui = server.gui
+        self.operator_box = gui.add_folder("Operator") if self.gate.locked else None
         self._texts: dict[int, str] = {}
+        self._client_md: dict[int, object] = {}  # client id -> its lock line (locked only)
         self.behaviour_rows: dict[str, object] = {}  # behaviour name -> its GUI folder
         self._swap_names: dict[str, str] = {}  # swap dropdown label -> behaviour name
         self.follow = False
         self.robot = ""
         with gui.add_folder("Simulation"):
             self.clock_md = gui.add_markdown("**sim**: waiting for the simulator")
-            self.health_md = gui.add_markdown("**services**: asking the supervisor")
+            self.health_md = gui.add_markdown("**services**: waiting for the supervisors")
             for op in ("pause", "resume", "reset"):
                 self._button(f"{op} sim", lambda op=op: self.actions.sim(op))
         with gui.add_folder("Robot"):
@@ -132,13 +153,59 @@ class Panel:
         button = self.server.gui.add_button(label)
 
         def on_click(event) -> None:
+            client = event.client
+            refused = self.gate.refusal(client.client_id if client else None, label)
+            if refused is not None:  # nothing goes on the bus; only this user is told
+                if client is not None:
+                    self.client_says(client, f"{label}: {refused}")
+                    client.add_notification(label, refused, auto_close_seconds=4.0)
+                return
             text = action()
             self._set(self.result_md, text)
-            if event.client is not None:
-                event.client.add_notification(label, text, auto_close_seconds=4.0)
+            if client is not None:
+                client.add_notification(label, text, auto_close_seconds=4.0)
 
         button.on_click(on_click)
         return button
+
+    def client_connected(self, client: viser.ClientHandle) -> None:
+        """A browser joined: if the dashboard is locked, its own lock line, secret field and
+        unlock / lock buttons in the Operator folder (per-client GUI: seen by it alone)."""
+        if self.operator_box is None:
+            return
+        cid = client.client_id
+        with self.operator_box:
+            state_md = client.gui.add_markdown(self.gate.state_text(cid))
+            if not self.gate.can_unlock:
+                return
+            field = client.gui.add_text("operator secret", "", hint="from operator.secret")
+            client.gui.add_html(MASK.replace("UUID", field._impl.uuid))  # viser: no public id
+            unlock = client.gui.add_button("unlock")
+            lock = client.gui.add_button("lock")
+        self._client_md[cid] = state_md
+
+        def on_unlock(_event) -> None:
+            typed, field.value = field.value, ""  # the secret does not stay in the page
+            ok = self.gate.unlock(cid, typed)
+            state_md.content = self.gate.state_text(cid) + ("" if ok else " · wrong secret")
+
+        def on_lock(_event) -> None:
+            self.gate.lock(cid)
+            state_md.content = self.gate.state_text(cid)
+
+        unlock.on_click(on_unlock)
+        lock.on_click(on_lock)
+
+    def client_left(self, client: viser.ClientHandle) -> None:
+        """A browser left (or reloaded: it comes back as a new, locked client)."""
+        self.gate.lock(client.client_id)
+        self._client_md.pop(client.client_id, None)
+
+    def client_says(self, client: viser.ClientHandle, text: str) -> None:
+        """Show ``text`` on this browser's lock line (the refusal of its click)."""
+        md = self._client_md.get(client.client_id)
+        if md is not None:
+            md.content = f"{self.gate.state_text(client.client_id)}\n\n**{text}**"
 
     def _download(self, event, kind: str) -> None:
         """Send the chosen robot's map to the browser that pressed the button."""

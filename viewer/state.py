@@ -18,8 +18,12 @@ batch numbered 0 starts it over).
 
 Bounds: robots are the ones ``WorldInfo`` lists (at most ``MAX_UNLISTED`` before it is known),
 at most ``MAX_BEHAVIOURS`` behaviour rows per robot, ``MAX_PENDING`` held map batches,
-``MAX_MAP_POINTS`` map points in all, ``MAX_SERVICES`` supervisor rows. Nothing is keyed by a
-name from the wire without one of these limits.
+``MAX_MAP_POINTS`` map points in all, ``MAX_HOSTS`` supervisors' tables and ``MAX_SERVICES``
+supervisor rows in all. Nothing is keyed by a name from the wire without one of these limits.
+
+Supervisors: each host's supervisor puts its table on ``<ns>/services/<host>`` every second;
+the panel shows the rows of every host's newest table, and ``expire_services`` drops a host's
+table once it is older than the given age (that supervisor is gone or cut off).
 """
 
 from __future__ import annotations
@@ -64,7 +68,10 @@ MAX_UNLISTED = 16
 MAX_MAP_POINTS = 1_000_000
 """Map points kept over all robots (the codec's longest list); further batches are dropped."""
 MAX_SERVICES = 64
-"""Supervisor rows kept from a ``list`` answer."""
+"""Supervisor rows kept, over all hosts' tables."""
+MAX_HOSTS = 16
+"""Supervisors' tables kept; a table from one more host is counted (``too_many_hosts``) and
+dropped."""
 NAME_LEN = 64
 """Characters kept of a name from the wire (robot ids, supervisor rows)."""
 
@@ -95,6 +102,7 @@ class Service:
     impl: str
     state: str
     restarts: int
+    host: str = ""  # the supervisor (its key's last chunk) whose table lists it
 
 
 @dataclass
@@ -131,7 +139,8 @@ class StackState:
         self.gates: dict[str, TickGate] = {}
         self.resets = 0
         self.last_reset: Reset | None = None
-        self.services: list[Service] | None = None
+        self.services: list[Service] | None = None  # every host's rows; None: no table
+        self.tables: dict[str, tuple[float, list[Service]]] = {}  # host -> (when, its rows)
         self.version = 0
         self.counts: collections.Counter = collections.Counter()  # keys are ours, never the wire's
 
@@ -162,7 +171,7 @@ class StackState:
             elif isinstance(msg, WorldInfo):
                 self._world(msg)
             elif isinstance(msg, SupervisorReply):
-                self._services(msg)
+                self._services(key, msg)
             elif isinstance(msg, Truth | Sonar | Pose | ArbiterStatus):
                 self._run_message(msg)
             elif isinstance(msg, RobotInfo):
@@ -173,11 +182,24 @@ class StackState:
                 self._map_message(msg)
 
     def no_supervisor(self) -> None:
-        """The supervisor did not answer ``list``: its rows are no longer known."""
+        """No supervisor is heard any more: every host's rows are forgotten."""
         with self.lock:
             if self.services is not None:
                 self.version += 1
+            self.tables.clear()
             self.services = None
+
+    def expire_services(self, max_age: float) -> None:
+        """Drop each host's table older than ``max_age`` s (its supervisor stopped putting)."""
+        with self.lock:
+            now = self._mono()
+            old = [h for h, (when, _rows) in self.tables.items() if now - when > max_age]
+            for host in old:
+                del self.tables[host]
+            if old:
+                self.version += 1
+                self.counts["stale_table"] += len(old)
+                self._merge_tables()
 
     # -- runs ------------------------------------------------------------------------------
 
@@ -259,18 +281,38 @@ class StackState:
 
     # -- the supervisor --------------------------------------------------------------------
 
-    def _services(self, msg: SupervisorReply) -> None:
+    def _services(self, key: str, msg: SupervisorReply) -> None:
+        """One host's table (the host is the key's last chunk), kept beside the others'."""
+        if not msg.ok:
+            return
+        host = clip(key.rpartition("/")[2], NAME_LEN)
+        if host not in self.tables and len(self.tables) >= MAX_HOSTS:
+            self.counts["too_many_hosts"] += 1
+            return
         rows: list[ServiceInfo] = list(msg.services or [])[:MAX_SERVICES]
-        self.services = [
-            Service(
-                clip(s.name, NAME_LEN),
-                clip(s.kind, NAME_LEN),
-                clip(s.impl, NAME_LEN),
-                clip(s.state, NAME_LEN),
-                s.restarts,
-            )
-            for s in rows
-        ]
+        self.tables[host] = (
+            self._mono(),
+            [
+                Service(
+                    clip(s.name, NAME_LEN),
+                    clip(s.kind, NAME_LEN),
+                    clip(s.impl, NAME_LEN),
+                    clip(s.state, NAME_LEN),
+                    s.restarts,
+                    host,
+                )
+                for s in rows
+            ],
+        )
+        self._merge_tables()
+
+    def _merge_tables(self) -> None:
+        """``services``: every host's rows, hosts in name order, at most MAX_SERVICES."""
+        if not self.tables:
+            self.services = None
+            return
+        merged = [row for host in sorted(self.tables) for row in self.tables[host][1]]
+        self.services = merged[:MAX_SERVICES]
 
     def snapshot(self) -> Snapshot:
         """A copy for the render loop."""

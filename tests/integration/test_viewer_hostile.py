@@ -1,7 +1,8 @@
 """The dashboard's feed over a real router, fed hostile messages: oversized payloads, wrong
 types, a robot field that is not the key's, robots the world does not list, far-future ticks,
-foreign epochs, a flood of behaviour names and an outsized supervisor table. Each is refused or
-bounded, what the panel would show stays short, and the live run is still shown afterwards."""
+foreign epochs, a flood of behaviour names, an outsized supervisor table and tables that are no
+tables. Each is refused or bounded, what the panel would show stays short, and the live run is
+still shown afterwards."""
 
 from __future__ import annotations
 
@@ -51,24 +52,25 @@ def test_hostile_messages_are_refused_or_bounded_and_the_live_run_still_shows(ro
     big_table = [
         ServiceInfo(f"{'s' * 200}{i}", "behaviour", "x", 1, "stalled", 0, 1.0) for i in range(150)
     ]
-    served = [
-        bus.serve(client, keys.world(), lambda _r: world),
-        bus.serve(
-            client, keys.supervisor(), lambda _r: SupervisorReply(ok=True, services=big_table)
-        ),
-    ]
+    served = [bus.serve(client, keys.world(), lambda _r: world)]
     state = StackState(clock=lambda: 0.0)  # the gates' quiet second never passes: no timing luck
     stop = threading.Event()
     with bus.open_session(router.bus) as session:
-        feed = ViewerNode(session, keys, state, retry=0.2, services_period=0.2)
+        feed = ViewerNode(session, keys, state, retry=0.2)
         worker = threading.Thread(target=feed.run, args=(stop,), daemon=True)
         worker.start()
         try:
             wait_for(lambda: state.snapshot().world is not None, what="the world")
-            wait_for(lambda: state.snapshot().services, what="the supervisor's table")
 
             def put(key: str, msg) -> None:
                 client.put(f"{ns}/{key}", msg if isinstance(msg, bytes) else encode(msg))
+
+            # the supervisors' tables: one huge, one not a table, one not decodable, one too big
+            put("services/h", SupervisorReply(ok=True, services=big_table, host="h"))
+            wait_for(lambda: state.snapshot().services, what="the supervisor's table")
+            put("services/h2", clock(1, E1))
+            put("services/h3", b"\x81\xff")
+            put("services/h4", b"x" * (1 << 20))
 
             for k in range(30):  # the live run
                 put("r0/truth", truth(k, E1))
@@ -95,6 +97,8 @@ def test_hostile_messages_are_refused_or_bounded_and_the_live_run_still_shows(ro
                 return snap.clock.tick == 31 and r.truth.tick == 31 and r.status and snap
 
             snap = wait_for(caught_up, what="the live run after the hostile messages")
+            tables = feed.inboxes["services/*"]
+            wait_for(lambda: tables.rejected == 3, what="the three tables that are no tables")
         finally:
             stop.set()
             worker.join(5)
@@ -103,6 +107,7 @@ def test_hostile_messages_are_refused_or_bounded_and_the_live_run_still_shows(ro
         s.undeclare()
     grew = {t: i.rejected - rejected[t] for t, i in feed.inboxes.items()}
     assert grew["*/truth"] == 3 and grew["*/arbiter/status"] == 1, grew
+    assert {s.host for s in snap.services} == {"h"}
     r = snap.robots["r0"]
     assert set(snap.robots) == {"r0"} and r.truth.x == 1.0 and snap.clock.epoch == E1
     assert snap.ignored == {"old run": 2, "far ahead": 2, "unknown robot": 1}
@@ -120,7 +125,7 @@ def test_a_long_or_markup_answer_to_a_button_is_clipped_for_the_panel(router, cl
     keys = router.keys
     long = "<b>" + "|x_" * 1300  # 3903 characters, within the codec's 4096
     served = [
-        bus.serve(client, keys.supervisor(), lambda _r: SupervisorReply(ok=False, message=long)),
+        bus.serve(client, keys.supervisor("h"), lambda _r: SupervisorReply(ok=False, message=long)),
         bus.serve(client, keys.sim_control(), lambda _r: Reply(ok=False, message=long)),
     ]
     try:
