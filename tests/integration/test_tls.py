@@ -3,9 +3,11 @@ certificate from ``scripts/make-tls.sh``, locked with the stack's credentials an
 
 A real ``brooks sim`` (sim role) joins over TLS with ``--cfg
 transport/link/tls/root_ca_certificate:"ca.pem"``; the test's operator session, trusting the
-same CA, receives its clock. A behaviour that forges the clock over the same TLS router is
-dropped by the ACL. Clients that do not trust the CA (none given, another CA) cannot connect,
-nor can a plain TCP client, nor one without credentials.
+same CA through its endpoint (``tls/127.0.0.1:PORT#root_ca_certificate_file=ca.pem``, the form
+``brooks up --connect`` hands to its children), receives its clock. A behaviour that forges
+the clock over the same TLS router is dropped by the ACL. Clients that do not trust the CA
+(none given, another CA) cannot connect, nor can a plain TCP client, nor one without
+credentials.
 """
 
 from __future__ import annotations
@@ -42,11 +44,17 @@ def make_tls(folder: Path, *names: str) -> Path:
     return folder
 
 
-def client(port: int, ns: str, creds: Path | None, role: str, scheme: str = "tls", ca=None):
+def client(
+    port: int, ns: str, creds: Path | None, role: str, scheme="tls", ca=None, in_endpoint=False
+):
     """A client config of the TLS router: logged in as ``role`` (no credentials when
-    ``creds`` is None), trusting ``ca`` (None: Zenoh's default, the WebPKI roots)."""
+    ``creds`` is None), trusting ``ca`` (None: Zenoh's default, the WebPKI roots) by the
+    config entry, or by the endpoint's own configuration when ``in_endpoint``."""
+    endpoint = f"{scheme}/127.0.0.1:{port}"
+    if in_endpoint:
+        endpoint, ca = f"{endpoint}#root_ca_certificate_file={ca}", None
     conf = bus.BusConfig(
-        connect=[f"{scheme}/127.0.0.1:{port}"],
+        connect=[endpoint],
         namespace=ns,
         credentials=str(creds) if creds else None,
         role=role,
@@ -125,7 +133,9 @@ def test_tls_router_with_credentials(tls_router, tmp_path):
             ticks.append(msg.tick)
 
     try:
-        with bus.open_session(client(port, ns, creds, "operator", ca=ca)) as operator:
+        with bus.open_session(
+            client(port, ns, creds, "operator", ca=ca, in_endpoint=True)
+        ) as operator:
             keys = bus.BusConfig(namespace=ns).keys
             sub = operator.declare_subscriber(keys.clock(), keep)
             wait_for(lambda: len(ticks) >= 3, 20, what="a clock over TLS")
