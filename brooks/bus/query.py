@@ -27,11 +27,17 @@ def request(
 ) -> list:
     """Send a request (``msg`` None: no payload) to a queryable; return the decoded replies.
 
-    Replies that do not decode are logged and dropped.
+    Every reply counts (several queryables may answer one key expression); replies that do
+    not decode are logged and dropped.
     """
     out = []
     payload = encode(msg) if msg is not None else None
-    for reply in session.get(key, payload=payload, timeout=timeout):
+    # no consolidation: queryables answering a wildcard (one supervisor per host on
+    # <ns>/supervisor/*) reply on the query's key, and Zenoh's default keeps one reply per key
+    replies = session.get(
+        key, payload=payload, timeout=timeout, consolidation=zenoh.ConsolidationMode.NONE
+    )
+    for reply in replies:
         if reply.ok is None:
             continue
         try:
