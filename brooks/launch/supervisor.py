@@ -115,7 +115,7 @@ class Supervisor:
         if slot.spec.kind == "sim" and self.session is not None and "lockstep" in args:
             # a lock-step sim starts paused: resume one started into a running stack
             running = [s.spec for s in self.slots.values() if s.state == "running"]
-            here = {s.name for s in self.slots.values()}
+            here = {s.spec.name for s in self.slots.values()}
             running += [s for s in self.stack if s.name not in here]  # other hosts' rows
             resume = (self.session, self.keys, running, 120.0, self.stop)
             threading.Thread(target=resume_when_ready, args=resume, daemon=True).start()
