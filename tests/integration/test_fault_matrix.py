@@ -339,6 +339,7 @@ def test_supervisor_sigstop_router_frozen_watchdog_stops_the_robot(stack):
     before = s.tape.newest("truth")
     with s.tape.lock:
         v0 = max([abs(before.v)] + [abs(m.v) for _, m in s.tape.items["cmd"][-5:]])
+    mark = len(s.logs(("sim",), tail=10**9))  # judge only what the sim logs from here on
     s.signal("supervisor", signal.SIGSTOP)
     time.sleep(STOP_S)
     _, resumed = s.signal("supervisor", signal.SIGCONT)
@@ -353,7 +354,7 @@ def test_supervisor_sigstop_router_frozen_watchdog_stops_the_robot(stack):
     # Every session's lease lapses while the router is frozen, and each reconnects on SIGCONT
     # in its own order, so the tape may miss the first ticks after it: the simulator's log says
     # when its watchdog held the robot and when commands moved it again.
-    held, released = watchdog_log(s.logs(("sim",), tail=20000), after=before.tick)
+    held, released = watchdog_log(s.logs(("sim",), tail=10**9)[mark:], after=before.tick)
     assert held and held[0] <= before.tick + WATCHDOG_TICKS + SLACK_TICKS, (
         f"the watchdog did not stop r0 within {WATCHDOG_TICKS} ticks of tick {before.tick}: "
         f"held at {held}\n{s.logs(('sim',))}"
