@@ -33,6 +33,8 @@ WATCHDOG_TICKS = 5
 """The simulator's command watchdog: 0.5 s of no command stops a robot."""
 SLACK_TICKS = 3
 """Ticks of scheduling slack between the test's view of a tick and the simulator's."""
+STILL = 1e-6
+"""m/s, rad/s: Truth v and w below this are a robot at rest."""
 SERVICES = ("sim", "mapper", "avoid", "follow", "wander", "arbiter", "viewer")
 
 
@@ -193,8 +195,8 @@ def test_zenohd_killed_and_restarted_every_session_reconnects(tmp_path):
         print(f"watchdog held r0 from tick {held[0]}, under command again from {released[0]}")
         s_tick = first + 20  # the robot drives on: commands keep coming, more than a burst
         wait_for(lambda: s.tape.newest("cmd").tick >= s_tick, 30, 0.1, f"tick {s_tick} commanded")
-        moving = [c for c in s.tape.since("cmd", back) if abs(c.v) > 0 or abs(c.w) > 0]
-        assert moving, "every command after the restart is a stop: the robot does not drive on"
+        moving = [t for t in s.tape.since("truth", back) if abs(t.v) > STILL or abs(t.w) > STILL]
+        assert moving, "the robot stood still through every tick after the restart"
         tokens = {"sim", "viewer", "arbiter.r0", "mapper.r0", "avoid.r0", "follow.r0", "wander.r0"}
         alive = wait_for(lambda: tokens_back(s, tokens), 30, 0.5, f"every token back\n{s.logs()}")
         assert any(n.startswith("supervisor.") for n in alive), alive
