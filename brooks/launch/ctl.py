@@ -9,8 +9,10 @@ from __future__ import annotations
 
 import argparse
 import os
+import socket
 import sys
 import threading
+from dataclasses import replace
 
 from brooks import bus, node
 from brooks.launch.table import MAX_PARAMS, parse_params
@@ -28,17 +30,49 @@ class NoRouter(Exception):
     """No Zenoh router answered at the configured endpoints."""
 
 
-def call(bus_config: bus.BusConfig, req: SupervisorRequest, timeout: float = 30.0):
+def listening(endpoints: list[str]) -> bool:
+    """False only when every endpoint is plain TCP and refuses a connection at once (no
+    router there: say so now, not after a connect timeout); True otherwise."""
+    for endpoint in endpoints:
+        proto, _, address = endpoint.partition("/")
+        host, _, port = address.split("#")[0].rpartition(":")
+        if proto != "tcp" or not port.isdigit():
+            return True
+        try:
+            socket.create_connection((host.strip("[]"), int(port)), timeout=0.5).close()
+            return True
+        except ConnectionRefusedError:
+            continue
+        except OSError:  # unreachable, timed out, unresolved: let Zenoh say
+            return True
+    return False
+
+
+def call(
+    bus_config: bus.BusConfig,
+    req: SupervisorRequest,
+    timeout: float = 30.0,
+    fallback: bool = False,
+):
     """Send one request to every host's supervisor (``<ns>/supervisor/*``); the reply that
     counts (``list``: every host's rows in one reply), or None if no supervisor answered.
 
-    Raises NoRouter if the router cannot be reached within ``bus_config.connect_timeout``."""
+    Raises NoRouter if the router cannot be reached within ``bus_config.connect_timeout``.
+    ``fallback``: credentials found by default, not asked for; if the router refuses them,
+    try once without (an ``--insecure`` stack, while a locked one's folder lies around)."""
+    if not listening(bus_config.connect):
+        raise NoRouter("nothing listens there")
     try:
         session = bus.open_session(bus_config)
     except bus.CredentialsError:
         raise
-    except Exception as exc:  # zenoh.ZError: nothing listening there, or credentials refused
-        raise NoRouter(str(exc)) from None
+    except Exception as exc:  # zenoh.ZError: nothing answered in time, or credentials refused
+        if not (fallback and bus_config.credentials):
+            raise NoRouter(str(exc)) from None
+        try:
+            session = bus.open_session(replace(bus_config, credentials=None))
+        except Exception:
+            raise NoRouter(str(exc)) from None
     with session:
         replies = bus.request(
             session, bus_config.keys.supervisor(), req, SupervisorReply, timeout=timeout
@@ -56,7 +90,9 @@ def merge_tables(replies: list[SupervisorReply]) -> SupervisorReply:
     return SupervisorReply(ok=ok or bool(rows), message=message, services=rows)
 
 
-def call_interruptibly(bus_config: bus.BusConfig, req: SupervisorRequest, timeout: float):
+def call_interruptibly(
+    bus_config: bus.BusConfig, req: SupervisorRequest, timeout: float, fallback: bool = False
+):
     """``call`` on a worker thread; the main thread waits, so SIGINT stays deliverable.
 
     Returns ``("reply", reply_or_None)`` or ``("norouter", reason)``; KeyboardInterrupt
@@ -65,7 +101,7 @@ def call_interruptibly(bus_config: bus.BusConfig, req: SupervisorRequest, timeou
 
     def work():
         try:
-            out.append(("reply", call(bus_config, req, timeout)))
+            out.append(("reply", call(bus_config, req, timeout, fallback)))
         except NoRouter as exc:
             out.append(("norouter", str(exc)))
         except bus.CredentialsError as exc:
@@ -140,10 +176,10 @@ def _run(
         args.connect = [f"tcp/127.0.0.1:{args.port}"]
     cfg = bus.bus_from_args(args, parser)
     cfg.connect_timeout = CONNECT_TIMEOUT_S
-    if cfg.credentials is None and bus.auth.has_secret(
-        bus.auth.default_dir(cfg.namespace), "operator"
-    ):
+    fallback = cfg.credentials is None
+    if fallback and bus.auth.has_secret(bus.auth.default_dir(cfg.namespace), "operator"):
         cfg.credentials = str(bus.auth.default_dir(cfg.namespace))  # the one `brooks up` made
+
     params = list(getattr(args, "param", None) or [])
     try:
         parse_params(params)
@@ -153,7 +189,7 @@ def _run(
         op=op, name=getattr(args, "name", ""), impl=getattr(args, "impl", ""), params=params
     )
     try:
-        kind, value = call_interruptibly(cfg, req, args.timeout)
+        kind, value = call_interruptibly(cfg, req, args.timeout, fallback)
     except KeyboardInterrupt:
         print(f"brooks {command}: interrupted", file=sys.stderr, flush=True)
         os._exit(EXIT_INTERRUPTED)  # a Zenoh thread may still be blocked: do not wait for it
