@@ -18,6 +18,7 @@ from brooks.viewer.text import cell
 
 from brooks import bus
 from brooks.keys import Keys
+from brooks.logs import clip
 from brooks.messages import Reply, SimControl, SupervisorReply, SupervisorRequest
 from brooks.messages.admin import best_reply
 
@@ -96,4 +97,8 @@ def operator_session(bus_cfg: bus.BusConfig):
     without the operator's secret: the buttons then use the viewer's own session)."""
     if not bus_cfg.credentials or not bus.auth.has_secret(bus_cfg.credentials, "operator"):
         return None
-    return bus.open_session(replace(bus_cfg, role="operator"))
+    try:
+        return bus.open_session(replace(bus_cfg, role="operator"))
+    except Exception as exc:  # CredentialsError, zenoh.ZError: the router refused it
+        log.error("no operator session (%s): the buttons use the viewer's own", clip(exc))
+        return None

@@ -145,7 +145,10 @@ def make_gate(bus_cfg: bus.BusConfig, host: str) -> Gate:
     locked = beyond_loopback(host)
     secret = None
     if locked and bus_cfg.credentials and bus.auth.has_secret(bus_cfg.credentials, "operator"):
-        secret = bus.auth.secret(bus_cfg.credentials, "operator")[1]
+        try:
+            secret = bus.auth.secret(bus_cfg.credentials, "operator")[1]
+        except bus.CredentialsError as exc:  # too open or malformed: no way to unlock
+            log.error("%s", exc)
     if locked:
         how = "type the operator secret to unlock" if secret else "no operator secret: read-only"
         log.warning("dashboard bound to %s (beyond loopback): buttons locked, %s", host, how)

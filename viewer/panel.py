@@ -39,9 +39,9 @@ MASK = (
     "<style>.mantine-Flex-root:has(label[for='UUID']) input"
     " { -webkit-text-security: disc; text-security: disc; }</style>"
 )
-"""CSS masking the secret field's characters (UUID: the field's id) where the browser supports
-it (Chromium, Safari, Firefox); viser has no password input, and the server empties the field
-as soon as the secret is read."""
+"""CSS masking the secret field's characters (UUID: the field's viser id) where the browser
+honours ``-webkit-text-security`` (Chromium does); viser has no password input, and the server
+empties the field as soon as the secret is read."""
 
 PLOT_PERIOD = 1.0
 """s (wall) between plot updates: each re-sends the whole minute shown."""
@@ -176,13 +176,13 @@ class Panel:
         cid = client.client_id
         with self.operator_box:
             state_md = client.gui.add_markdown(self.gate.state_text(cid))
+            self._client_md[cid] = state_md
             if not self.gate.can_unlock:
                 return
             field = client.gui.add_text("operator secret", "", hint="from operator.secret")
             client.gui.add_html(MASK.replace("UUID", field._impl.uuid))  # viser: no public id
             unlock = client.gui.add_button("unlock")
             lock = client.gui.add_button("lock")
-        self._client_md[cid] = state_md
 
         def on_unlock(_event) -> None:
             typed, field.value = field.value, ""  # the secret does not stay in the page
