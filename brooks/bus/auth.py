@@ -103,11 +103,13 @@ def _rule(rule_id: str, messages: list[str], keys: list[str], flows=("ingress",)
 def acl(namespace: str) -> dict:
     """The router's ``access_control`` section for a stack on ``namespace``: default deny.
 
-    Everyone logged in reads (subscribes to) the namespace, holds liveliness tokens and asks
-    the read-only queryables (world, robot info, map snapshot). Writes are per role: the sim
-    puts sensor data and the clock, a behaviour only desires, the arbiter only commands and its
-    status, the mapper only map topics, the supervisor only its table; only the operator and
-    the supervisor query ``sim/control``, only the operator the supervisors."""
+    Everyone logged in reads (subscribes to) the namespace, holds its process token
+    (``<ns>/alive/NAME``) and asks the read-only queryables (world, robot info, map snapshot).
+    Writes are per role: the sim puts sensor data and the clock, a behaviour only desires (and
+    holds ``<ns>/ROBOT/alive/behaviour/NAME``), the arbiter only commands and its status (and
+    holds ``<ns>/ROBOT/alive/controller/NAME``), the mapper only map topics, the supervisor
+    only its table; only the operator and the supervisor query ``sim/control``, only the
+    operator the supervisors."""
     n = namespace
     put, serve, ask = ["put"], ["declare_queryable", "reply"], ["query"]
     rules = [
@@ -116,7 +118,12 @@ def acl(namespace: str) -> dict:
             ["declare_subscriber", "declare_liveliness_subscriber", "liveliness_query"],
             [f"{n}/**"],
         ),
-        _rule("alive", ["liveliness_token"], [f"{n}/alive/*", f"{n}/*/alive/**"]),
+        _rule("alive", ["liveliness_token"], [f"{n}/alive/*"]),
+        # a robot's behaviour and controller tokens gate its lock-step ticks: a stray behaviour
+        # token makes the arbiter wait its deadline (1 s) every tick, a stray controller token
+        # makes the sim wait for commands of a robot no arbiter drives
+        _rule("behaviour_alive", ["liveliness_token"], [f"{n}/*/alive/behaviour/*"]),
+        _rule("controller_alive", ["liveliness_token"], [f"{n}/*/alive/controller/*"]),
         _rule("ask_reads", ask, [f"{n}/world", f"{n}/*/info", f"{n}/*/map/snapshot"]),
         _rule(  # egress declarations: a publisher sends only once told a subscriber matches
             "receive",
@@ -145,8 +152,8 @@ def acl(namespace: str) -> dict:
     ]
     grants = {
         "sim": ["sim_put", "sim_serve"],
-        "behaviour": ["behaviour_put"],
-        "arbiter": ["arbiter_put"],
+        "behaviour": ["behaviour_put", "behaviour_alive"],
+        "arbiter": ["arbiter_put", "controller_alive"],
         "mapper": ["mapper_put", "mapper_serve"],
         "viewer": [],
         "operator": ["control", "supervise"],

@@ -9,7 +9,8 @@ and a ``brooks up --connect`` stack with the per-run credentials (tests/conftest
 - a viewer cannot kill a service or pause the simulator (no reply, avoid keeps running); the
   operator can kill it with ``brooks kill``;
 - the lock-step stack locked (embedded router) runs the same trace as ``--insecure``: r0's
-  Truth (x, y, theta) for ticks 0-150, seed 3, exactly.
+  Truth (x, y, theta) for ticks 0-150, seed 3, exactly; a viewer cannot declare a ghost
+  behaviour's liveliness token (the open stack's arbiter lists it, the locked one's never).
 """
 
 from __future__ import annotations
@@ -27,7 +28,15 @@ import pytest
 
 from brooks import bus
 from brooks.launch.ready import sim_control
-from brooks.messages import Command, Reply, SimControl, Sonar, SupervisorReply, SupervisorRequest
+from brooks.messages import (
+    ArbiterStatus,
+    Command,
+    Reply,
+    SimControl,
+    Sonar,
+    SupervisorReply,
+    SupervisorRequest,
+)
 from brooks.messages.sensors import Truth
 from brooks.procs import free_port
 from tests.conftest import CREDENTIALS, wait_for
@@ -66,6 +75,7 @@ class Stack:
         self.fake_sonar = 0
         self.sonar = 0
         self.truth: dict[int, tuple[float, float, float]] = {}
+        self.rows: dict[str, int] = {}  # behaviour name -> first tick its status row was seen
         self.tick = self.epoch = 0
         self.first_epoch: int | None = None
         self.session = bus.open_session(self.bus)
@@ -73,6 +83,7 @@ class Stack:
             (self.keys.cmd("r0"), Command, self._on_cmd),
             (self.keys.sonar("r0"), Sonar, self._on_sonar),
             (self.keys.truth("r0"), Truth, self._on_truth),
+            (self.keys.arbiter_status("r0"), ArbiterStatus, self._on_status),
         )
         self.subs = [
             self.session.declare_subscriber(key, bus.Inbox(cls, on_message=fn))
@@ -95,6 +106,11 @@ class Stack:
             self.tick, self.epoch = max(self.tick, msg.tick), msg.epoch
             if msg.epoch == self.first_epoch and msg.tick <= TRACE_TICKS:
                 self.truth[msg.tick] = (msg.x, msg.y, msg.theta)
+
+    def _on_status(self, _key, msg: ArbiterStatus) -> None:
+        with self.lock:
+            for row in msg.behaviours:
+                self.rows.setdefault(row.name, msg.tick)
 
     def sources(self) -> dict[str, int]:
         """How many Commands the tape saw, per source."""
@@ -230,18 +246,38 @@ def locked(pair, tmp_path_factory):
         router.close()
 
 
-def test_lockstep_trace_is_the_same_locked_and_open(pair, locked):
+def test_lockstep_trace_is_the_same_locked_and_open_and_no_ghost_token(pair, locked):
     for s in pair:
         wait_for(lambda s=s: len(s.truth) > TRACE_TICKS or s.proc.poll() is not None, 120)
         assert s.proc.poll() is None, s.log()
-        reply = sim_control(s.session, s.keys, "pause")  # spare the CPU for the other tests
-        assert reply is not None and reply.ok, reply
     open_, shut = pair
     ticks = list(range(TRACE_TICKS + 1))
     assert [t for t in ticks if t not in open_.truth or t not in shut.truth] == []
     assert [open_.truth[t] for t in ticks] == [shut.truth[t] for t in ticks]
     moved = open_.truth[TRACE_TICKS][:2] != open_.truth[0][:2]
     assert moved, "the robot did not move: the trace proves nothing"
+    # a viewer's stray behaviour token (a ghost the lock-step arbiter would wait for, 1 s a
+    # tick) is refused by the locked router; on the open one the arbiter lists the ghost
+    configs = (
+        bus.client_bus(open_.port, open_.ns),
+        bus.client_bus(shut.port, shut.ns, str(CREDENTIALS), "viewer"),
+    )
+    sessions = [bus.open_session(c) for c in configs]
+    try:
+        tokens = [  # noqa: F841 (held until the sessions close)
+            sess.liveliness().declare_token(s.keys.alive_behaviour("r0", "ghost"))
+            for sess, s in zip(sessions, pair, strict=True)
+        ]
+        tick = shut.tick
+        wait_for(lambda: "ghost" in open_.rows, 30, what="the open arbiter to list the ghost")
+        wait_for(lambda: shut.tick >= tick + 30, 30, what="30 locked ticks beside the ghost")
+        assert "ghost" not in shut.rows, shut.rows
+    finally:
+        for sess in sessions:
+            sess.close()
+    for s in pair:
+        reply = sim_control(s.session, s.keys, "pause")  # spare the CPU for the other tests
+        assert reply is not None and reply.ok, reply
 
 
 def test_no_credentials_or_a_wrong_password_cannot_connect(locked, tmp_path):

@@ -202,6 +202,19 @@ def test_acl_everyone_reads_the_namespace_and_holds_tokens():
         assert allowed(role, "put", f"{NS}/**", flow="egress")
 
 
+def test_acl_only_behaviours_and_arbiters_hold_a_robots_tokens():
+    # a viewer's stray r0/alive/behaviour/ghost made the lock-step arbiter wait 1 s a tick
+    assert holders("liveliness_token", f"{NS}/*/alive/behaviour/*") == {"behaviour"}
+    assert holders("liveliness_token", f"{NS}/*/alive/controller/*") == {"arbiter"}
+    tokens = {
+        k
+        for r in auth.acl(NS)["rules"]
+        if "liveliness_token" in r["messages"] and "ingress" in r["flows"]
+        for k in r["key_exprs"]
+    }
+    assert tokens == {f"{NS}/alive/*", f"{NS}/*/alive/behaviour/*", f"{NS}/*/alive/controller/*"}
+
+
 def test_acl_of_a_nested_namespace():
     conf = auth.acl("fleet/a")
     keys = {k for r in conf["rules"] for k in r["key_exprs"]}
