@@ -51,6 +51,17 @@ def entrypoint(path: Path) -> list[str]:
     return json.loads(lines[-1].removeprefix("ENTRYPOINT "))
 
 
+def copied(svc: dict) -> list[Path]:
+    """The build-context paths a service's Dockerfile COPYs (``--from`` stages left out)."""
+    context = (COMPOSE.parent / svc["build"]["context"]).resolve()
+    out = []
+    for line in dockerfile(svc).read_text().splitlines():
+        words = line.split()
+        if words[:1] == ["COPY"] and not any(w.startswith("--from") for w in words):
+            out += [context / w for w in words[1:-1]]
+    return out
+
+
 def argv(svc: dict) -> list[str]:
     """What a service's container runs: its entrypoint (or the image's) and its command."""
     command = svc.get("command", [])
@@ -151,6 +162,8 @@ def validate(compose: dict, tmp: Path, monkeypatch, capsys) -> dict:
     volumes, networks = set(compose.get("volumes", {})), set(compose.get("networks", {}))
     for name, svc in services.items():
         assert dockerfile(svc).is_file(), f"{name}: {dockerfile(svc)} is missing"
+        for path in copied(svc):
+            assert path.exists(), f"{name}: {dockerfile(svc).name} copies {path}, missing"
         for source, _ro in mounts(svc).values():
             assert source in volumes, f"{name}: volume {source!r} is not declared"
         for net in svc.get("networks", []):
