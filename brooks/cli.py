@@ -7,6 +7,7 @@ parsing lives there, beside the service's ``main(config, ...)``.
 from __future__ import annotations
 
 import importlib
+import os
 import sys
 
 COMMANDS = {
@@ -55,6 +56,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:  # Ctrl-C before a command set its own handler: no traceback
         print(f"brooks {name}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # `brooks ps | head`: the reader left; no traceback
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
 
 
 if __name__ == "__main__":

@@ -44,6 +44,7 @@ class BusConfig:
     connect_timeout: float | None = None  # s to reach a router; None: keep trying for ever
     credentials: str | None = None  # folder of the stack's secrets (brooks.bus.auth); None: open
     role: str = ""  # the auth role a client logs in as (sim, behaviour, ..., operator)
+    tls_root_ca: str | None = None  # PEM file of the CA that signed a tls/ router's certificate
 
     @property
     def keys(self) -> Keys:
@@ -63,6 +64,8 @@ class BusConfig:
             args += ["--cfg", f"{k}:{v}"]
         if self.credentials:
             args += ["--credentials", str(self.credentials)]
+        if self.tls_root_ca:
+            args += ["--tls-root-ca", str(self.tls_root_ca)]
         return args
 
 
@@ -76,6 +79,12 @@ def add_bus_args(parser: argparse.ArgumentParser, role: str = "") -> None:
         default=None,
         metavar="DIR",
         help="log in with this stack's credentials folder (docs/deployment.md)",
+    )
+    g.add_argument(
+        "--tls-root-ca",
+        default=None,
+        metavar="PEM",
+        help="trust this CA for tls/ endpoints (scripts/make-tls.sh makes one)",
     )
     g.add_argument(
         "--connect",
@@ -122,7 +131,17 @@ def bus_from_args(args: argparse.Namespace, parser: argparse.ArgumentParser) -> 
         overrides=overrides,
         credentials=args.credentials,
         role=getattr(args, "bus_role", ""),
+        tls_root_ca=_tls_file(args.tls_root_ca, parser),
     )
+
+
+def _tls_file(path: str | None, parser: argparse.ArgumentParser) -> str | None:
+    """``path`` made absolute (children run elsewhere); exit 2 if it is not a file."""
+    if path is None:
+        return None
+    if not os.path.isfile(path):
+        parser.error(f"--tls-root-ca {path}: no such file")
+    return os.path.abspath(path)
 
 
 MAX_MESSAGE = (8 << 20) + (64 << 10)
@@ -166,6 +185,8 @@ def zenoh_config(bus: BusConfig) -> zenoh.Config:
     conf.insert_json5("transport/link/tx/lease", str(LEASE_MS))
     for key, value in LIMITS.items():
         conf.insert_json5(key, value)
+    if bus.tls_root_ca:
+        conf.insert_json5("transport/link/tls/root_ca_certificate", json.dumps(bus.tls_root_ca))
     if bus.credentials:  # CredentialsError (file and reason) if a secret is missing or open
         if bus.mode == "router":
             settings = auth.router_settings(bus.credentials, bus.namespace)

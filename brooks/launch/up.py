@@ -54,6 +54,7 @@ def main(
     credentials: str | None = None,
     services: tuple[str, ...] = (),
     host: str = "local",
+    tls_root_ca: str | None = None,
 ) -> int:
     """Run the stack until ``stop`` is set (or SIGINT/SIGTERM, or ``brooks down``).
 
@@ -63,7 +64,11 @@ def main(
     router = None
     if connect:
         client = bus.BusConfig(
-            connect=connect, namespace=namespace, credentials=credentials, role="supervisor"
+            connect=connect,
+            namespace=namespace,
+            credentials=credentials,
+            role="supervisor",
+            tls_root_ca=tls_root_ca,
         )
     else:
         try:
@@ -194,6 +199,13 @@ def later_commands_hint(client: bus.BusConfig, port: int | None) -> str:
     if client.namespace != DEFAULT_NAMESPACE:
         need.append(f"--namespace {client.namespace}")
         short.append(f"--namespace {client.namespace}")
+    extra = []
+    if client.credentials and client.credentials != str(bus.auth.default_dir(client.namespace)):
+        extra.append(f"--credentials {client.credentials}")
+    if client.tls_root_ca:
+        extra.append(f"--tls-root-ca {client.tls_root_ca}")
+    need += extra
+    short += extra
     if not need:
         return ""
     return (
@@ -322,6 +334,12 @@ def cli(argv: list[str]) -> int:
     parser.add_argument(
         "--viewer-host", default="127.0.0.1", help="address the dashboard binds (default loopback)"
     )
+    parser.add_argument(
+        "--tls-root-ca",
+        default=None,
+        metavar="PEM",
+        help="trust this CA for a tls/ --connect endpoint (scripts/make-tls.sh makes one)",
+    )
     args = parser.parse_args(argv)
     try:
         check_namespace(args.namespace)
@@ -340,6 +358,9 @@ def cli(argv: list[str]) -> int:
     except ValueError as exc:
         parser.error(str(exc))
     credentials = stack_credentials(args, parser, embedded=not args.connect)
+    if args.tls_root_ca and not Path(args.tls_root_ca).is_file():
+        parser.error(f"--tls-root-ca {args.tls_root_ca}: no such file")
+    tls_root_ca = str(Path(args.tls_root_ca).resolve()) if args.tls_root_ca else None
     host = args.host or default_host()
     return node.run(
         args,
@@ -352,6 +373,7 @@ def cli(argv: list[str]) -> int:
         credentials=credentials,
         services=services,
         host=host,
+        tls_root_ca=tls_root_ca,
     )
 
 
