@@ -75,6 +75,18 @@ class ThreeHosts:
     def __init__(self, tmp: Path, net):
         self.tmp, self.net = tmp, net
         self.ns = f"t{uuid.uuid4().hex[:8]}"
+        self.zenohd = self.session = self.sub = None
+        self.procs: dict[str, subprocess.Popen] = {}
+        self.logs: dict[str, Path] = {}
+        try:
+            self._start()
+        except BaseException:
+            self.close()  # what did start is stopped: nothing outlives a failed start
+            raise
+
+    def _start(self) -> None:
+        """Credentials, zenohd in A, the operator session, one ``brooks up`` per host."""
+        tmp, net = self.tmp, self.net
         self.port = free_port()
         self.viewer_port = free_port()
         self.creds = str(tmp / "credentials")
@@ -103,8 +115,6 @@ class ThreeHosts:
         self.session = bus.open_session(self.bus)
         self.trace = Trace()
         self.sub = self.session.declare_subscriber(self.bus.keys.truth("r0"), self.trace.inbox)
-        self.procs: dict[str, subprocess.Popen] = {}
-        self.logs: dict[str, Path] = {}
         router_addr = {"a": a["a_root"], "b": a["a_b"], "c": a["a_c"]}
         for host in "abc":
             argv = [sys.executable, "-m", "brooks", "up", *STACK, "--namespace", self.ns]
@@ -152,9 +162,12 @@ class ThreeHosts:
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait(10)
-        self.sub.undeclare()
-        self.session.close()
-        self.zenohd.close()
+        if self.sub is not None:
+            self.sub.undeclare()
+        if self.session is not None:
+            self.session.close()
+        if self.zenohd is not None:
+            self.zenohd.close()
 
 
 def ps_rows(text: str) -> dict[str, dict[str, str]]:
@@ -254,3 +267,19 @@ def test_kill_and_start_reach_the_owning_host(stack):
     assert row["HOST"] == "c" and row["PID"] != before["PID"], (before, row)
     lines = stack.ctl("ps").stdout.splitlines()
     assert len([r for r in lines if r.split()[0] == "follow"]) == 1, lines
+
+
+@pytest.mark.timeout(120)
+def test_down_stops_every_host(stack):
+    """``brooks down`` reaches every host's supervisor: all three exit 0, children stopped."""
+    stack.ctl("down")
+    codes = {}
+    for host, proc in stack.procs.items():
+        try:
+            codes[host] = proc.wait(60)
+        except subprocess.TimeoutExpired:
+            codes[host] = None
+    assert codes == {"a": 0, "b": 0, "c": 0}, f"{codes}\n{stack.text()}"
+    for host in "abc":
+        text = stack.logs[host].read_text(errors="replace")
+        assert "all services stopped" in text, f"host {host}:\n{text[-2000:]}"

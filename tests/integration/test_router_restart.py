@@ -80,14 +80,24 @@ class ConnectedStack:
         self.port, self.viewer_port = free_port(), free_port()
         self.ns = f"rr{uuid.uuid4().hex[:8]}"
         self.creds = str(CREDENTIALS)
+        self.log_dir, self.up_log = tmp / "logs", tmp / "up.log"
+        self.zenohd = self.proc = self.session = None
+        self.subs: list = []
+        try:
+            self._start()
+        except BaseException:
+            self.close()  # what did start is stopped: nothing outlives a failed start
+            raise
+
+    def _start(self) -> None:
+        """zenohd, ``brooks up --connect``, the operator session and its tape."""
+        tmp = self.tmp
         (tmp / "zenohd").mkdir()
         self.zenohd = Zenohd(tmp / "zenohd", self.port, self.ns, self.creds)
         self.endpoint = self.zenohd.endpoint
-        self.log_dir = tmp / "logs"
         argv = [sys.executable, "-m", "brooks", "up", "--connect", self.endpoint]
         argv += ["--namespace", self.ns, "--credentials", self.creds, "--seed", "1"]
         argv += ["--viewer-port", str(self.viewer_port), "--log-dir", str(self.log_dir)]
-        self.up_log = tmp / "up.log"
         with open(self.up_log, "wb") as out:
             self.proc = subprocess.Popen(
                 argv, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL
@@ -131,7 +141,7 @@ class ConnectedStack:
 
     def close(self) -> None:
         """SIGINT ``brooks up`` (it stops its children), then stop zenohd."""
-        if self.proc.poll() is None:
+        if self.proc is not None and self.proc.poll() is None:
             self.proc.send_signal(signal.SIGINT)
             try:
                 self.proc.wait(30)
@@ -140,8 +150,10 @@ class ConnectedStack:
                 self.proc.wait(10)
         for s in self.subs:
             s.undeclare()
-        self.session.close()
-        self.zenohd.close()
+        if self.session is not None:
+            self.session.close()
+        if self.zenohd is not None:
+            self.zenohd.close()
 
 
 def all_running(s: ConnectedStack) -> dict[str, dict[str, str]] | None:
