@@ -8,6 +8,7 @@ row. The three-host stack is started once and shared by the checks.
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import sys
@@ -267,6 +268,33 @@ def test_kill_and_start_reach_the_owning_host(stack):
     assert row["HOST"] == "c" and row["PID"] != before["PID"], (before, row)
     lines = stack.ctl("ps").stdout.splitlines()
     assert len([r for r in lines if r.split()[0] == "follow"]) == 1, lines
+
+
+@pytest.mark.timeout(120)
+def test_sim_killed_on_b_is_restarted_and_resumed_by_b(stack):
+    """SIGKILL of the simulator on host B: B's supervisor starts it again (RESTARTS 1, still on
+    b) and, since every other host's rows hold their tokens, resumes it: r0's truth comes in a
+    new epoch and past tick 20."""
+    row = stack.table()["sim"]
+    assert row["HOST"] == "b", row
+    fresh: dict[int, int] = {}  # epoch -> newest tick, of any epoch but the first run's
+
+    def keep(_key, msg: Truth) -> None:
+        if msg.epoch != stack.trace.epoch:
+            fresh[msg.epoch] = max(msg.tick, fresh.get(msg.epoch, 0))
+
+    sub = stack.session.declare_subscriber(
+        stack.bus.keys.truth("r0"), bus.Inbox(Truth, name="fresh", on_message=keep)
+    )
+    try:
+        os.kill(int(row["PID"]), signal.SIGKILL)
+        wait_for(lambda: any(t > 20 for t in fresh.values()), 60, 0.2, "a new epoch past tick 20")
+        reply = sim_control(stack.session, stack.bus.keys, "pause", timeout=5.0)
+        assert reply is not None and reply.ok, reply
+    finally:
+        sub.undeclare()
+    after = wait_for(lambda: in_state(stack, "sim", "running"), 20, 0.5, "sim running")
+    assert after["HOST"] == "b" and after["RESTARTS"] == "1" and after["PID"] != row["PID"], after
 
 
 @pytest.mark.timeout(120)
