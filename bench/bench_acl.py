@@ -9,12 +9,16 @@ credentials folder (``brooks.bus.auth.create``: user/password login for every pr
 router applying ``auth.acl``). A session of the bench's own (the operator's, on the locked
 one) stamps the clock topic: the rate is ``--ticks`` / the wall time between clock tick
 ``--warmup`` and tick ``--warmup + --ticks``. Rounds alternate which variant goes first.
-Prints each run, each round's ratio locked / insecure, and the medians.
+Beside the rate, the CPU (user + system, ``/proc``) that ``brooks up`` and all its
+descendants (the embedded router, every service) used per tick over the same ticks: less
+sensitive to other load than the rate. Prints each run, each round's ratio locked /
+insecure, and the medians.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import statistics
 import subprocess
@@ -32,14 +36,45 @@ from brooks import bus  # noqa: E402
 from brooks.messages import Clock  # noqa: E402
 from brooks.procs import free_port  # noqa: E402
 
+TICK_HZ = os.sysconf("SC_CLK_TCK")
+
+
+def tree(pid: int) -> list[int]:
+    """``pid`` and all its descendants (``/proc/PID/task/TID/children``)."""
+    out, todo = [], [pid]
+    while todo:
+        p = todo.pop()
+        out.append(p)
+        try:
+            for task in os.listdir(f"/proc/{p}/task"):
+                with open(f"/proc/{p}/task/{task}/children") as f:
+                    todo += [int(c) for c in f.read().split()]
+        except OSError:
+            continue
+    return out
+
+
+def cpu_s(pid: int) -> float:
+    """s of CPU (user + system) used so far by ``pid`` and its living descendants."""
+    total = 0
+    for p in tree(pid):
+        try:
+            with open(f"/proc/{p}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        total += int(fields[11]) + int(fields[12])
+    return total / TICK_HZ
+
 
 class Timer:
     """Clock subscriber: the monotonic time at which tick ``start`` and tick ``end`` arrived."""
 
-    def __init__(self, start: int, end: int):
-        self.start, self.end = start, end
+    def __init__(self, start: int, end: int, pid: int):
+        self.start, self.end, self.pid = start, end, pid
         self.t0: float | None = None
         self.t1: float | None = None
+        self.cpu0 = self.cpu1 = 0.0
         self.tick = -1
         self.done = threading.Event()
 
@@ -47,18 +82,22 @@ class Timer:
         now = time.monotonic()
         self.tick = max(self.tick, msg.tick)
         if self.t0 is None and msg.tick >= self.start:
-            self.t0, self.tick0 = now, msg.tick
+            self.t0, self.tick0, self.cpu0 = now, msg.tick, cpu_s(self.pid)
         if self.t1 is None and msg.tick >= self.end:
-            self.t1, self.tick1 = now, msg.tick
+            self.t1, self.tick1, self.cpu1 = now, msg.tick, cpu_s(self.pid)
             self.done.set()
 
     def rate(self) -> float:
         """ticks/s between the two stamps."""
         return (self.tick1 - self.tick0) / (self.t1 - self.t0)
 
+    def cpu_ms(self) -> float:
+        """ms of CPU per tick, the whole stack (brooks up, its router, every service)."""
+        return 1000 * (self.cpu1 - self.cpu0) / (self.tick1 - self.tick0)
 
-def run_one(workdir: Path, locked: bool, ticks: int, warmup: int, timeout: float) -> float:
-    """One lock-step stack, insecure or locked; its ticks/s over ``ticks`` after ``warmup``."""
+
+def run_one(workdir: Path, locked: bool, ticks: int, warmup: int, timeout: float) -> Timer:
+    """One lock-step stack, insecure or locked, timed over ``ticks`` after ``warmup``."""
     port, ns = free_port(), f"bench{uuid.uuid4().hex[:6]}"
     tag = "locked" if locked else "insecure"
     run_dir = workdir / f"{tag}-{ns}"
@@ -75,7 +114,7 @@ def run_one(workdir: Path, locked: bool, ticks: int, warmup: int, timeout: float
         proc = subprocess.Popen(
             argv, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL
         )
-    timer = Timer(warmup, warmup + ticks)
+    timer = Timer(warmup, warmup + ticks, proc.pid)
     try:
         config = bus.client_bus(port, ns, creds, "operator" if locked else "")
         with bus.open_session(config) as session:
@@ -93,7 +132,7 @@ def run_one(workdir: Path, locked: bool, ticks: int, warmup: int, timeout: float
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait(10)
-    return timer.rate()
+    return timer
 
 
 def main() -> int:
@@ -105,6 +144,7 @@ def main() -> int:
     p.add_argument("--timeout", type=float, default=180.0, help="s per run before giving up")
     args = p.parse_args()
     rates: dict[str, list[float]] = {"insecure": [], "locked": []}
+    cpu: dict[str, list[float]] = {"insecure": [], "locked": []}
     ratios = []
     with tempfile.TemporaryDirectory(prefix="bench-acl-") as tmp:
         for r in range(args.rounds):
@@ -112,16 +152,24 @@ def main() -> int:
             got = {}
             for locked in order:
                 tag = "locked" if locked else "insecure"
-                got[tag] = run_one(Path(tmp), locked, args.ticks, args.warmup, args.timeout)
+                timer = run_one(Path(tmp), locked, args.ticks, args.warmup, args.timeout)
+                got[tag] = timer.rate()
                 rates[tag].append(got[tag])
-                print(f"round {r + 1}: {tag:8s} {got[tag]:7.1f} ticks/s", flush=True)
+                cpu[tag].append(timer.cpu_ms())
+                print(
+                    f"round {r + 1}: {tag:8s} {got[tag]:7.1f} ticks/s, "
+                    f"{cpu[tag][-1]:.2f} ms CPU/tick (load {os.getloadavg()[0]:.1f})",
+                    flush=True,
+                )
             ratios.append(got["locked"] / got["insecure"])
             print(f"round {r + 1}: locked / insecure = {ratios[-1]:.3f}", flush=True)
     ins, loc = statistics.median(rates["insecure"]), statistics.median(rates["locked"])
+    cpu_ins, cpu_loc = statistics.median(cpu["insecure"]), statistics.median(cpu["locked"])
     print(
         f"median over {args.rounds} rounds ({args.ticks} ticks after {args.warmup}): "
         f"insecure {ins:.1f} ticks/s, locked {loc:.1f} ticks/s, "
-        f"ratio locked / insecure {statistics.median(ratios):.3f}"
+        f"ratio locked / insecure {statistics.median(ratios):.3f}; CPU per tick insecure "
+        f"{cpu_ins:.2f} ms, locked {cpu_loc:.2f} ms"
     )
     return 0
 
