@@ -1,4 +1,6 @@
-"""The dashboard in a real headless Chromium over a real stack (``brooks up`` on the test router).
+"""The dashboard in a real headless Chromium over a real locked stack (``brooks up`` with the
+per-run credentials, its embedded router under access control; the dashboard on loopback, so
+its buttons need no secret and act through the viewer's operator session).
 
 Opens the page, waits for the live winner in the behaviour panel and the supervisor's "all
 running" line, presses "kill wander" (the supervisor kills the process, the arbiter reports it
@@ -11,8 +13,6 @@ screenshot's pixels for the wall, robot and map-point colours.
 from __future__ import annotations
 
 import re
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -23,54 +23,50 @@ from brooks.viewer.browser import HIDE_NOTICES, count_colour, launch
 from PIL import Image
 
 from brooks.mapfile import parse_map
-from brooks.procs import Child, free_port
-from tests.conftest import wait_for
+from brooks.procs import free_port
+from tests.conftest import UpStack, wait_for
 
 URL = re.compile(r"brooks viewer: (http://\S+)")
 
 
-def start_stack(router, services, tmp_path) -> tuple[Child, str]:
-    """``brooks up`` joined to the test router; returns the child and the dashboard URL."""
-    log_dir = tmp_path / "up"
-    args = [
-        "up",
-        "--connect",
-        f"tcp/127.0.0.1:{router.port}",
-        "--namespace",
-        router.namespace,
-        "--viewer-port",
-        str(free_port()),
-        "--log-dir",
-        str(log_dir),
-        "--seed",
-        "3",
-    ]
-    child = Child("up", args, tmp_path / "up.log")
-    services.children.append(child)
+def start_stack(tmp_path) -> tuple[UpStack, str]:
+    """``brooks up`` (locked, its own router); returns the stack and the dashboard URL."""
+    stack = UpStack(tmp_path, "--seed", "3", viewer_port=free_port())
+    path = tmp_path / "logs" / "viewer.log"
 
     def url():
-        path = log_dir / "viewer.log"
         m = URL.search(path.read_text(errors="replace")) if path.exists() else None
         return m.group(1) if m else None
 
-    return child, wait_for(url, timeout=30, what="the viewer's URL in its log")
-
-
-def brooks_ps(router) -> dict[str, list[str]]:
-    """``brooks ps`` on the test router: service name -> the columns of its row."""
-    ps = subprocess.run(
-        [sys.executable, "-m", "brooks", "ps", *router.bus.to_args()],
-        capture_output=True,
-        text=True,
-        timeout=60,
-    )
-    assert ps.returncode == 0, ps.stdout + ps.stderr
-    return {r.split()[0]: r.split() for r in ps.stdout.splitlines()[1:]}
+    try:
+        return stack, wait_for(url, timeout=60, what="the viewer's URL in its log")
+    except BaseException:
+        stack.close()
+        raise
 
 
 @pytest.mark.timeout(300)
-def test_dashboard_shows_stack_kills_behaviour_and_draws(router, services, tmp_path):
-    child, url = start_stack(router, services, tmp_path)
+def test_dashboard_shows_stack_kills_behaviour_and_draws(tmp_path):
+    stack, url = start_stack(tmp_path)
+    try:
+        png, saved, image, png_name = drive(stack, url)
+        assert stack.proc.poll() is None, stack.log_path.read_text()[-2000:]
+    finally:
+        stack.close()
+    canvas = (0, 0, 950, 900)  # left of the side panel
+    walls = count_colour(png, scene.WALL, box=canvas)
+    robot = count_colour(png, scene.ROBOT, box=canvas)
+    points = count_colour(png, scene.POINTS, box=canvas)
+    (tmp_path / "dashboard.png").write_bytes(png)
+    assert walls > 500, f"wall pixels {walls}"
+    assert robot > 50, f"robot pixels {robot}"
+    assert points > 10, f"map point pixels {points}"
+    assert len(saved.points) > 0 and png_name.endswith(".png")
+    assert image.format == "PNG" and image.width > 100
+
+
+def drive(stack: UpStack, url: str):
+    """The browser's part: (screenshot PNG, the saved .map, the saved PNG image, its name)."""
     with playwright_api.sync_playwright() as p:
         browser = launch(p)
         try:
@@ -81,7 +77,7 @@ def test_dashboard_shows_stack_kills_behaviour_and_draws(router, services, tmp_p
             page.wait_for_selector("text=/winner: (avoid|follow|wander)/", timeout=60_000)
             row = page.locator("tr", has_text="wander").first
             assert "alive" in row.inner_text()
-            # the supervisor's table, asked every 2 s: everything runs
+            # the supervisor's table, put every 1 s: everything runs
             page.wait_for_selector("text=/services: all \\d+ running/", timeout=30_000)
             # the map grows: at least some points
             page.wait_for_function(
@@ -110,7 +106,7 @@ def test_dashboard_shows_stack_kills_behaviour_and_draws(router, services, tmp_p
                 "text=/services not running: wander \\(stopped\\)/", timeout=20_000
             )
             # ... and `brooks ps` agrees
-            rows = brooks_ps(router)
+            rows = stack.table()
             assert rows["wander"][4] == "stopped", rows
             # pause and resume the simulation from the panel
             page.get_by_role("button", name="pause sim").click()
@@ -129,7 +125,7 @@ def test_dashboard_shows_stack_kills_behaviour_and_draws(router, services, tmp_p
                        tr => tr.innerText.includes('cruise') && tr.innerText.includes('alive'))""",
                 timeout=20_000,
             )
-            rows = brooks_ps(router)
+            rows = stack.table()
             assert rows["cruise"][4] == "running" and "follow" not in rows, rows
             # reset the simulation: the clock goes back to tick 0 and runs on from there
             # the clock line reads "t 12.3 s · tick 123"
@@ -169,14 +165,4 @@ def test_dashboard_shows_stack_kills_behaviour_and_draws(router, services, tmp_p
             assert notice.count() == 0 or not notice.first.is_visible()
         finally:
             browser.close()
-    assert child.alive(), child.log_text()[-2000:]
-    canvas = (0, 0, 950, 900)  # left of the side panel
-    walls = count_colour(png, scene.WALL, box=canvas)
-    robot = count_colour(png, scene.ROBOT, box=canvas)
-    points = count_colour(png, scene.POINTS, box=canvas)
-    (tmp_path / "dashboard.png").write_bytes(png)
-    assert walls > 500, f"wall pixels {walls}"
-    assert robot > 50, f"robot pixels {robot}"
-    assert points > 10, f"map point pixels {points}"
-    assert len(saved.points) > 0 and png_name.endswith(".png")
-    assert image.format == "PNG" and image.width > 100
+    return png, saved, image, png_name
