@@ -19,7 +19,7 @@ import uuid
 from pathlib import Path
 
 import pytest
-from conftest import UpStack, wait_for
+from conftest import CREDENTIALS, UpStack, wait_for
 
 from brooks import bus
 from brooks.launch.ready import sim_control
@@ -183,7 +183,9 @@ def ps_rows(text: str) -> dict[str, dict[str, str]]:
 def reference(tmp_path_factory):
     """The one-host run (``brooks up`` embedding its router, same options): r0's trace."""
     tmp = tmp_path_factory.mktemp("onehost")
-    up = UpStack(tmp, *STACK, viewer_port=free_port())
+    # its credentials named, not left to $BROOKS_CREDENTIALS: a test module that imports
+    # tests.conftest runs the conftest again, which points that variable at a new folder
+    up = UpStack(tmp, *STACK, "--credentials", str(CREDENTIALS), viewer_port=free_port())
     trace = Trace()
     sub = up.session.declare_subscriber(up.keys.truth("r0"), trace.inbox)
     try:
