@@ -24,12 +24,16 @@ from brooks import bus
 from brooks.messages import ArbiterStatus, BehaviourStatus, Clock, Command, Odom, Truth
 from brooks.procs import Child, free_port
 
-CREDENTIALS = Path(tempfile.mkdtemp(prefix="brooks-credentials-"))
+CREDENTIALS = Path(
+    os.environ.get("BROOKS_TEST_CREDENTIALS") or tempfile.mkdtemp(prefix="brooks-credentials-")
+)
 """The credentials folder of every ``brooks up`` a test starts (``BROOKS_CREDENTIALS`` points
 here for the whole run, so tests never write into ``~/.config``); test sessions that join such
 a stack log in as the operator (``operator_bus``)."""
-bus.auth.create(CREDENTIALS)
-atexit.register(shutil.rmtree, CREDENTIALS, True)
+if not os.environ.get("BROOKS_TEST_CREDENTIALS"):  # once, though tests import this file twice
+    bus.auth.create(CREDENTIALS)  # (as ``conftest`` and as ``tests.conftest``)
+    atexit.register(shutil.rmtree, CREDENTIALS, True)
+    os.environ["BROOKS_TEST_CREDENTIALS"] = str(CREDENTIALS)
 os.environ[bus.auth.ENV] = str(CREDENTIALS)
 
 
