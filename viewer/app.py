@@ -75,9 +75,11 @@ class Viewer:
         self.server.on_client_disconnect(self.panel.client_left)
 
     def _connected(self, client: viser.ClientHandle) -> None:
-        """A new browser: its camera over the world, its own lock controls if locked."""
-        place_camera(client, self.scene)
+        """A new browser (viser calls this on its first camera report): its own lock controls
+        if locked, then its camera over the world."""
+        log.info("browser connected: client %d", client.client_id)
         self.panel.client_connected(client)
+        place_camera(client, self.scene)
 
     @property
     def url(self) -> str:

@@ -31,6 +31,15 @@ HIDE_NOTICES = """
 """
 """CSS hiding viser's notifications (the "Software WebGL rendering detected" notice)."""
 
+HIDE_SCENE = """
+canvas[data-engine] { display: none !important; }
+"""
+"""CSS hiding the three.js scene's canvas (react-three-fiber marks it ``data-engine``; the
+panel's plots are canvases too and stay): a test of the panel alone spares software WebGL its
+frames, which on a loaded 2-core machine otherwise slow every click to seconds. Add it only once
+viser counts the page connected (its per-client GUI shows): viser waits for the page's first
+camera report, which a page whose scene is hidden before it starts never sends."""
+
 
 def launch(playwright):
     """A headless Chromium browser (fresh temporary profile)."""

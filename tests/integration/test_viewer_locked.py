@@ -4,7 +4,8 @@ whose dashboard binds beyond loopback (``--viewer-host 0.0.0.0``, reached on 127
 Without the operator's secret "pause sim" does nothing on the bus (the simulator's Clock runs on
 unpaused) and the page says read-only; a wrong secret is still refused; the right one unlocks
 that browser only, and its pause reaches the simulator; a second browser stays locked. Only the
-simulator and the dashboard run (``--services sim,viewer``), to keep the browser work small.
+simulator and the dashboard run (``--services sim,viewer``) and the 3D scene is hidden
+(``HIDE_SCENE``), to keep the browser work small.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import re
 
 import playwright.sync_api as playwright_api  # a dev dependency: never skipped
 import pytest
-from brooks.viewer.browser import HIDE_NOTICES, launch
+from brooks.viewer.browser import HIDE_NOTICES, HIDE_SCENE, launch
 from brooks.viewer.gate import LOCKED
 
 from brooks import bus
@@ -68,10 +69,11 @@ def test_a_dashboard_beyond_loopback_is_read_only_until_the_operator_secret(tmp_
         with playwright_api.sync_playwright() as p:
             browser = launch(p)
             try:
-                page = browser.new_page(viewport={"width": 1200, "height": 800})
+                page = browser.new_page(viewport={"width": 800, "height": 600})
                 page.goto(url)
                 page.add_style_tag(content=HIDE_NOTICES)
                 page.wait_for_selector(f"text={LOCKED}", timeout=60_000)
+                page.add_style_tag(content=HIDE_SCENE)  # viser counted it in: camera reported
                 page.wait_for_selector("text=/· running ·/", timeout=60_000)
                 # no secret: refused, nothing on the bus
                 page.get_by_role("button", name="pause sim").click()
@@ -99,10 +101,12 @@ def test_a_dashboard_beyond_loopback_is_read_only_until_the_operator_secret(tmp_
                 page.wait_for_selector("text=/sim pause: ok/", timeout=20_000)
                 wait_for(lambda: next_clock(clocks).paused, what="a paused Clock")
                 # another browser is not unlocked by the first one's secret
-                other = browser.new_page(viewport={"width": 1000, "height": 700})
+                page.close()  # one page rendering at a time on the 2 cores
+                other = browser.new_page(viewport={"width": 800, "height": 600})
                 other.goto(url)
                 other.add_style_tag(content=HIDE_NOTICES)
                 other.wait_for_selector(f"text={LOCKED}", timeout=60_000)
+                other.add_style_tag(content=HIDE_SCENE)
                 other.get_by_role("button", name="resume sim").click()
                 other.wait_for_selector(f"text=resume sim: {LOCKED}", timeout=20_000)
             finally:
