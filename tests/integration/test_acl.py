@@ -25,6 +25,7 @@ import uuid
 from pathlib import Path
 
 import pytest
+from conftest import CREDENTIALS, wait_for
 
 from brooks import bus
 from brooks.launch.ready import sim_control
@@ -39,7 +40,6 @@ from brooks.messages import (
 )
 from brooks.messages.sensors import Truth
 from brooks.procs import free_port
-from tests.conftest import CREDENTIALS, wait_for
 from tests.integration.zenohd_proc import Zenohd
 
 TRACE_TICKS = 150
@@ -69,6 +69,7 @@ class Stack:
                 stdin=subprocess.DEVNULL,
             )
         self.bus = bus.client_bus(port, ns, tape, "operator" if tape else "")
+        self.bus.connect_timeout = 60.0  # a refused login fails the test, never hangs it
         self.keys = self.bus.keys
         self.lock = threading.Lock()
         self.cmds: list[tuple[str, int]] = []  # (source, tick)
@@ -216,11 +217,14 @@ def pair(tmp_path_factory):
     locked (the per-run credentials). Started, not waited for."""
     stacks = []
     try:
-        for name, extra in (("open", ["--insecure"]), ("shut", [])):
+        for name, extra in (
+            ("open", ["--insecure"]),
+            ("shut", ["--credentials", str(CREDENTIALS)]),
+        ):
             tmp = tmp_path_factory.mktemp(f"lockstep-{name}")
             port, ns = free_port(), f"t{uuid.uuid4().hex[:8]}"
             args = ["--port", str(port), "--mode", "lockstep", "--seed", "3", "--no-mapper"]
-            tape = None if extra else str(CREDENTIALS)
+            tape = None if name == "open" else str(CREDENTIALS)
             stacks.append(Stack(tmp, port, ns, [*args, *extra], tape))
         yield stacks
     finally:
