@@ -147,7 +147,10 @@ class UpStack:
             stderr=subprocess.STDOUT,
             stdin=subprocess.DEVNULL,
         )
-        self.bus = operator_bus(self.port, self.ns)
+        if "--insecure" in args:  # an open router refuses a client that offers credentials
+            self.bus = bus.client_bus(self.port, self.ns)
+        else:
+            self.bus = operator_bus(self.port, self.ns)
         self.keys = self.bus.keys
         self.session = bus.open_session(self.bus)
         self.cmds = bus.Inbox(Command)

@@ -148,12 +148,21 @@ def random_bytes(rng: random.Random) -> bytes:
 
 
 class Stack(UpStack):
-    """`brooks up` in real time with the dashboard on a free port, avoid alone."""
+    """`brooks up --insecure` in real time with the dashboard on a free port, avoid alone: the
+    router's access control would drop most hostile messages before any service saw them, and
+    this test is about what the services do with what reaches them (tests/integration/
+    test_acl.py is about the router)."""
 
     def __init__(self, tmp_path):
         self.viewer_port = free_port()
         super().__init__(
-            tmp_path, "--behaviours", "avoid", "--seed", "1", viewer_port=self.viewer_port
+            tmp_path,
+            "--behaviours",
+            "avoid",
+            "--seed",
+            "1",
+            "--insecure",
+            viewer_port=self.viewer_port,
         )
 
     def rows(self) -> dict:
