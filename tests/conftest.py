@@ -21,6 +21,7 @@ from pathlib import Path
 import pytest
 
 from brooks import bus
+from brooks.behaviour import registered
 from brooks.messages import ArbiterStatus, BehaviourStatus, Clock, Command, Odom, Truth
 from brooks.procs import Child, free_port
 
@@ -31,7 +32,7 @@ CREDENTIALS = Path(
 here for the whole run, so tests never write into ``~/.config``); test sessions that join such
 a stack log in as the operator (``operator_bus``)."""
 if not os.environ.get("BROOKS_TEST_CREDENTIALS"):  # once, though tests import this file twice
-    bus.auth.create(CREDENTIALS)  # (as ``conftest`` and as ``tests.conftest``)
+    bus.auth.create(CREDENTIALS, registered())  # (as ``conftest`` and ``tests.conftest``)
     atexit.register(shutil.rmtree, CREDENTIALS, True)
     os.environ["BROOKS_TEST_CREDENTIALS"] = str(CREDENTIALS)
 os.environ[bus.auth.ENV] = str(CREDENTIALS)

@@ -14,6 +14,8 @@ import os
 import secrets
 from pathlib import Path
 
+from brooks.keys import is_chunk
+
 ROLES = ("sim", "behaviour", "arbiter", "mapper", "viewer", "operator", "supervisor")
 """Who may do what on the bus (``acl``). The supervisor is a seventh role: it serves its host's
 ``<ns>/supervisor/<host>``, publishes its table and resumes a lock-step simulator."""
@@ -45,19 +47,43 @@ def _write_private(path: Path, text: str) -> None:
         f.write(text)
 
 
-def create(folder: str | Path) -> Path:
-    """Make ``folder`` (mode 0700) with a fresh random password for every role that has none
-    yet, and the router's dictionary; existing secrets are kept, so every host that shares
-    the folder shares the stack's credentials. Returns the folder."""
+def behaviour_role(name: str) -> str:
+    """The user a behaviour named ``name`` logs in as: ``behaviour.<name>``, which may put only
+    its own desire key and hold only its own token (``acl``)."""
+    return f"behaviour.{name}"
+
+
+def is_role(role: str) -> bool:
+    """One of ``ROLES``, or ``behaviour.<name>`` with ``name`` a key chunk."""
+    prefix, dot, name = role.partition(".")
+    return role in ROLES or (prefix == "behaviour" and bool(dot) and is_chunk(name))
+
+
+def behaviour_names(folder: str | Path) -> list[str]:
+    """The behaviours that have their own secret in ``folder`` (``behaviour.<name>.secret``)."""
+    found = Path(folder).expanduser().glob(f"behaviour.*{SECRET_SUFFIX}")
+    names = (p.name[len("behaviour.") : -len(SECRET_SUFFIX)] for p in found)
+    return sorted(n for n in names if is_chunk(n))
+
+
+def create(folder: str | Path, behaviours=()) -> Path:
+    """Make ``folder`` (mode 0700) with a fresh random password for every role, and for every
+    behaviour name in ``behaviours``, that has none yet, and the router's dictionary; existing
+    secrets are kept, so every host that shares the folder shares the stack's credentials.
+    Returns the folder."""
     folder = Path(folder).expanduser()
     folder.mkdir(mode=0o700, parents=True, exist_ok=True)
     os.chmod(folder, 0o700)
-    for role in ROLES:
+    for name in behaviours:
+        if not is_chunk(name):
+            raise CredentialsError(f"behaviour name {name[:40]!r} is not a key chunk")
+    for role in [*ROLES, *(behaviour_role(n) for n in behaviours)]:
         path = folder / f"{role}{SECRET_SUFFIX}"
         if not path.exists():
             _write_private(path, f"{role}:{secrets.token_urlsafe(24)}\n")
     dictionary = folder / DICTIONARY
-    lines = "".join(f"{u}:{p}\n" for u, p in (secret(folder, r) for r in ROLES))
+    roles = [*ROLES, *(behaviour_role(n) for n in behaviour_names(folder))]
+    lines = "".join(f"{u}:{p}\n" for u, p in (secret(folder, r) for r in roles))
     if not dictionary.exists() or dictionary.read_text() != lines:
         dictionary.unlink(missing_ok=True)
         _write_private(dictionary, lines)
@@ -67,8 +93,10 @@ def create(folder: str | Path) -> Path:
 def secret(folder: str | Path, role: str) -> tuple[str, str]:
     """``(user, password)`` of ``role`` from ``folder/<role>.secret``; CredentialsError with
     the file and the reason when it is missing, malformed or readable by others."""
-    if role not in ROLES:
-        raise CredentialsError(f"unknown role {role!r}; roles: {', '.join(ROLES)}")
+    if not is_role(role):
+        raise CredentialsError(
+            f"unknown role {role[:40]!r}; roles: {', '.join(ROLES)}, behaviour.NAME"
+        )
     path = Path(folder).expanduser() / f"{role}{SECRET_SUFFIX}"
     try:
         mode = path.stat().st_mode
@@ -100,7 +128,7 @@ def _rule(rule_id: str, messages: list[str], keys: list[str], flows=("ingress",)
     }
 
 
-def acl(namespace: str) -> dict:
+def acl(namespace: str, behaviours=()) -> dict:
     """The router's ``access_control`` section for a stack on ``namespace``: default deny.
 
     Everyone logged in reads (subscribes to) the namespace, holds its process token
@@ -109,7 +137,9 @@ def acl(namespace: str) -> dict:
     holds ``<ns>/ROBOT/alive/behaviour/NAME``), the arbiter only commands and its status (and
     holds ``<ns>/ROBOT/alive/controller/NAME``), the mapper only map topics, the supervisor
     only its table; only the operator and the supervisor query ``sim/control``, only the
-    operator the supervisors."""
+    operator the supervisors. Each of ``behaviours`` logs in as ``behaviour.<name>`` and may
+    put only ``*/desire/<name>`` and hold only ``*/alive/behaviour/<name>``, so one behaviour
+    cannot speak for another; the shared ``behaviour`` role may do neither."""
     n = namespace
     put, serve, ask = ["put"], ["declare_queryable", "reply"], ["query"]
     rules = [
@@ -122,7 +152,6 @@ def acl(namespace: str) -> dict:
         # a robot's behaviour and controller tokens gate its lock-step ticks: a stray behaviour
         # token makes the arbiter wait its deadline (1 s) every tick, a stray controller token
         # makes the sim wait for commands of a robot no arbiter drives
-        _rule("behaviour_alive", ["liveliness_token"], [f"{n}/*/alive/behaviour/*"]),
         _rule("controller_alive", ["liveliness_token"], [f"{n}/*/alive/controller/*"]),
         _rule("ask_reads", ask, [f"{n}/world", f"{n}/*/info", f"{n}/*/map/snapshot"]),
         _rule(  # egress declarations: a publisher sends only once told a subscriber matches
@@ -141,7 +170,6 @@ def acl(namespace: str) -> dict:
         ),
         _rule("sim_put", put, [f"{n}/*/sonar", f"{n}/*/odom", f"{n}/*/truth", f"{n}/clock"]),
         _rule("sim_serve", serve, [f"{n}/sim/control", f"{n}/world", f"{n}/*/info"]),
-        _rule("behaviour_put", put, [f"{n}/*/desire/*"]),
         _rule("arbiter_put", put, [f"{n}/*/cmd", f"{n}/*/arbiter/status"]),
         _rule("mapper_put", put, [f"{n}/*/map/pose", f"{n}/*/map/points", f"{n}/*/map/lines"]),
         _rule("mapper_serve", serve, [f"{n}/*/map/snapshot"]),
@@ -152,15 +180,19 @@ def acl(namespace: str) -> dict:
     ]
     grants = {
         "sim": ["sim_put", "sim_serve"],
-        "behaviour": ["behaviour_put", "behaviour_alive"],
         "arbiter": ["arbiter_put", "controller_alive"],
         "mapper": ["mapper_put", "mapper_serve"],
         "viewer": [],
         "operator": ["control", "supervise"],
         "supervisor": ["supervisor_put", "supervisor_serve", "control"],
     }
-    subjects = [{"id": "everyone", "usernames": list(ROLES)}]
-    subjects += [{"id": role, "usernames": [role]} for role in ROLES]
+    users = [behaviour_role(b) for b in behaviours]
+    for b in behaviours:  # one behaviour's own desire key and token
+        rules.append(_rule(f"desire.{b}", put, [f"{n}/*/desire/{b}"]))
+        rules.append(_rule(f"token.{b}", ["liveliness_token"], [f"{n}/*/alive/behaviour/{b}"]))
+        grants[behaviour_role(b)] = [f"desire.{b}", f"token.{b}"]
+    subjects = [{"id": "everyone", "usernames": [*ROLES, *users]}]
+    subjects += [{"id": role, "usernames": [role]} for role in [*ROLES, *users]]
     policies = [{"rules": ["read", "alive", "ask_reads", "receive"], "subjects": ["everyone"]}]
     policies += [{"rules": r, "subjects": [role]} for role, r in grants.items() if r]
     return {
@@ -179,7 +211,7 @@ def router_settings(folder: str | Path, namespace: str) -> dict[str, str]:
         raise CredentialsError(f"{dictionary}: no router dictionary (brooks credentials create)")
     return {
         "transport/auth/usrpwd/dictionary_file": json.dumps(str(dictionary)),
-        "access_control": json.dumps(acl(namespace)),
+        "access_control": json.dumps(acl(namespace, behaviour_names(folder))),
     }
 
 

@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 
 from brooks import bus
+from brooks.behaviour import registered
 from brooks.keys import DEFAULT_NAMESPACE, check_namespace
 
 ZENOHD_VERSION = "1.10.2"
@@ -70,15 +71,16 @@ def cli_credentials(argv: list[str]) -> int:
     """``brooks credentials [DIR]``: make (or complete) a stack's credentials folder."""
     p = argparse.ArgumentParser(
         prog="brooks credentials",
-        description="Make a stack's credentials folder: one secret per role and the router's "
-        "dictionary, each readable only by its owner. Existing secrets are kept.",
+        description="Make a stack's credentials folder: one secret per role and per registered "
+        "behaviour, and the router's dictionary, each readable only by its owner. Existing "
+        "secrets are kept.",
     )
     p.add_argument("dir", nargs="?", default=None, help="folder (default: brooks up's)")
     p.add_argument("--namespace", default=DEFAULT_NAMESPACE)
     args = p.parse_args(argv)
     folder = args.dir or str(bus.auth.default_dir(args.namespace))
     try:
-        made = bus.auth.create(folder)
+        made = bus.auth.create(folder, registered())
     except OSError as exc:
         print(f"brooks credentials: {folder}: {exc.strerror}", file=sys.stderr)
         return 1

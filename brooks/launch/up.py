@@ -168,7 +168,7 @@ def stack_credentials(args, parser, embedded: bool) -> str | None:
         return None
     folder = args.credentials or str(bus.auth.default_dir(args.namespace))
     if embedded:
-        bus.auth.create(folder)
+        bus.auth.create(folder, registered())
     elif not bus.auth.has_secret(folder, "supervisor"):
         parser.error(
             f"--credentials {folder}: no stack credentials there; copy the folder the router's "

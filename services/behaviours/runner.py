@@ -294,6 +294,12 @@ def cli(argv: list[str]) -> int:
         check_chunk(args.robot, "robot")
     except ValueError as exc:
         parser.error(str(exc))
+    bus_cfg.role = bus.auth.behaviour_role(name)  # a locked router lets it speak only as itself
+    if bus_cfg.credentials and not bus.auth.has_secret(bus_cfg.credentials, bus_cfg.role):
+        parser.error(
+            f"no credentials for behaviour {name!r} in {bus_cfg.credentials} "
+            f"(brooks credentials DIR makes one for every registered behaviour)"
+        )
     options = RunnerOptions(
         impl=args.impl,
         name=name,

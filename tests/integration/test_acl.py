@@ -2,6 +2,8 @@
 and a ``brooks up --connect`` stack with the per-run credentials (tests/conftest.py).
 
 - a client without credentials, or with a wrong password, cannot connect at all;
+- a behaviour (logged in as itself) cannot speak for another: a ghost's token and desires
+  under another behaviour's name reach no one;
 - a client logged in as a behaviour cannot command the robot or forge its sonar: hostile
   Commands (v=0.7, 40 Hz) and fake Sonar while the arbiter runs reach no one (the operator's
   tape sees none, the simulator's ``ignored`` counter does not move). The same attack against
@@ -31,7 +33,9 @@ from brooks import bus
 from brooks.launch.ready import sim_control
 from brooks.messages import (
     ArbiterStatus,
+    Channel,
     Command,
+    Desire,
     Reply,
     SimControl,
     Sonar,
@@ -313,6 +317,37 @@ def test_behaviour_cannot_command_or_forge_sonar(locked):
     assert locked.sonar - sonar_before >= 15
     assert after["ignored"] == before["ignored"], (before, after)
     assert after["tick"] > before["tick"] and after["rejected"] == before["rejected"]
+
+
+def test_a_behaviour_cannot_speak_for_another(locked):
+    """Logged in as follow: a ghost behaviour's token and its desire at priority 100 (the
+    arbiter would obey it: 0.7 m/s), and desires forged under avoid's name, reach no one."""
+    locked.wait_running()
+    forged: list[str] = []
+    sub = locked.session.declare_subscriber(
+        locked.keys.desires("r0"),
+        bus.Inbox(Desire, on_message=lambda k, d: forged.append(k) if d.priority == 100 else None),
+    )
+    config = bus.client_bus(locked.port, locked.ns, str(CREDENTIALS), "behaviour.follow")
+    try:
+        with bus.open_session(config) as session:
+            token = session.liveliness().declare_token(locked.keys.alive_behaviour("r0", "ghost"))
+            pubs = [bus.publisher(session, locked.keys.desire("r0", n)) for n in ("ghost", "avoid")]
+            start = locked.tick
+            while locked.tick < start + 20:
+                for pub, name in zip(pubs, ("ghost", "avoid"), strict=True):
+                    tick, epoch = locked.tick, locked.epoch
+                    evil = Desire(
+                        robot="r0", name=name, tick=tick, t=tick * 0.1, priority=100,
+                        state="evil", vel=Channel(0.7), epoch=epoch,
+                    )  # fmt: skip
+                    bus.put(pub, evil)
+                time.sleep(0.025)
+            token.undeclare()
+    finally:
+        sub.undeclare()
+    assert "ghost" not in locked.rows, locked.rows
+    assert forged == [], forged[:5]
 
 
 def test_the_same_attack_lands_on_an_insecure_stack(pair):

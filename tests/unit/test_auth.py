@@ -112,12 +112,17 @@ def test_client_and_router_settings(tmp_path):
 
 
 # --- the ACL's grants ---------------------------------------------------------------------------
+BEHAVIOURS = ("avoid", "follow")
+"""The behaviours that have their own users in these ACL tests."""
+USERS = (*auth.ROLES, "behaviour.avoid", "behaviour.follow")
+
+
 def grants(ns: str = NS) -> dict[str, list[dict]]:
-    """role -> the rules (dicts) that apply to it, from ``acl(ns)``."""
-    conf = auth.acl(ns)
+    """user -> the rules (dicts) that apply to it, from ``acl(ns, BEHAVIOURS)``."""
+    conf = auth.acl(ns, BEHAVIOURS)
     rules = {r["id"]: r for r in conf["rules"]}
     users = {s["id"]: s["usernames"] for s in conf["subjects"]}
-    out: dict[str, list[dict]] = {role: [] for role in auth.ROLES}
+    out: dict[str, list[dict]] = {role: [] for role in USERS}
     for policy in conf["policies"]:
         for subject in policy["subjects"]:
             for user in users[subject]:
@@ -135,16 +140,16 @@ def allowed(role: str, message: str, key: str, flow: str = "ingress") -> bool:
 
 def holders(message: str, key: str) -> set[str]:
     """The roles granted ``message`` (ingress) on ``key``."""
-    return {role for role in auth.ROLES if allowed(role, message, key)}
+    return {role for role in USERS if allowed(role, message, key)}
 
 
 def test_acl_is_default_deny_and_every_rule_is_an_allow_in_the_namespace():
-    conf = auth.acl(NS)
+    conf = auth.acl(NS, BEHAVIOURS)
     assert conf["enabled"] is True and conf["default_permission"] == "deny"
     for rule in conf["rules"]:
         assert rule["permission"] == "allow"
         assert all(k.startswith(f"{NS}/") for k in rule["key_exprs"]), rule
-    assert {u for s in conf["subjects"] for u in s["usernames"]} == set(auth.ROLES)
+    assert {u for s in conf["subjects"] for u in s["usernames"]} == set(USERS)
     used = {r for p in conf["policies"] for r in p["rules"]}
     assert used == {r["id"] for r in conf["rules"]}  # no rule forgotten in the policies
 
@@ -152,7 +157,9 @@ def test_acl_is_default_deny_and_every_rule_is_an_allow_in_the_namespace():
 def test_acl_puts_per_role():
     assert holders("put", f"{NS}/*/cmd") == {"arbiter"}
     assert holders("put", f"{NS}/*/arbiter/status") == {"arbiter"}
-    assert holders("put", f"{NS}/*/desire/*") == {"behaviour"}
+    assert holders("put", f"{NS}/*/desire/*") == set()  # no one speaks for every behaviour
+    assert holders("put", f"{NS}/*/desire/avoid") == {"behaviour.avoid"}
+    assert holders("put", f"{NS}/*/desire/follow") == {"behaviour.follow"}
     for topic in ("sonar", "odom", "truth"):
         assert holders("put", f"{NS}/*/{topic}") == {"sim"}
     assert holders("put", f"{NS}/clock") == {"sim"}
@@ -177,7 +184,7 @@ def test_acl_behaviour_has_no_rule_for_cmd_or_sensors():
 def test_acl_queries_of_control_and_supervisors():
     assert holders("query", f"{NS}/sim/control") == {"operator", "supervisor"}
     assert holders("query", f"{NS}/supervisor/*") == {"operator"}
-    everyone = set(auth.ROLES)
+    everyone = set(USERS)
     for key in (f"{NS}/world", f"{NS}/*/info", f"{NS}/*/map/snapshot"):
         assert holders("query", key) == everyone, key
 
@@ -204,15 +211,36 @@ def test_acl_everyone_reads_the_namespace_and_holds_tokens():
 
 def test_acl_only_behaviours_and_arbiters_hold_a_robots_tokens():
     # a viewer's stray r0/alive/behaviour/ghost made the lock-step arbiter wait 1 s a tick
-    assert holders("liveliness_token", f"{NS}/*/alive/behaviour/*") == {"behaviour"}
+    assert holders("liveliness_token", f"{NS}/*/alive/behaviour/*") == set()
+    assert holders("liveliness_token", f"{NS}/*/alive/behaviour/avoid") == {"behaviour.avoid"}
     assert holders("liveliness_token", f"{NS}/*/alive/controller/*") == {"arbiter"}
     tokens = {
         k
-        for r in auth.acl(NS)["rules"]
+        for r in auth.acl(NS, BEHAVIOURS)["rules"]
         if "liveliness_token" in r["messages"] and "ingress" in r["flows"]
         for k in r["key_exprs"]
     }
-    assert tokens == {f"{NS}/alive/*", f"{NS}/*/alive/behaviour/*", f"{NS}/*/alive/controller/*"}
+    assert tokens == {
+        f"{NS}/alive/*",
+        f"{NS}/*/alive/behaviour/avoid",
+        f"{NS}/*/alive/behaviour/follow",
+        f"{NS}/*/alive/controller/*",
+    }
+
+
+def test_each_behaviour_has_its_own_secret_in_the_dictionary(tmp_path):
+    folder = auth.create(tmp_path / "c", ["avoid", "follow"])
+    assert auth.behaviour_names(folder) == ["avoid", "follow"]
+    user, password = auth.secret(folder, "behaviour.avoid")
+    assert user == "behaviour.avoid" and password != auth.secret(folder, "behaviour.follow")[1]
+    assert f"behaviour.avoid:{password}\n" in (folder / auth.DICTIONARY).read_text()
+    assert auth.is_role("behaviour.avoid") and not auth.is_role("behaviour.../x")
+    with pytest.raises(auth.CredentialsError, match="unknown role"):
+        auth.secret(folder, "behaviour.../../sim")
+    with pytest.raises(auth.CredentialsError, match="not a key chunk"):
+        auth.create(folder, ["a/b"])
+    acl = json.loads(auth.router_settings(folder, NS)["access_control"])
+    assert {"behaviour.avoid", "behaviour.follow"} <= {s["id"] for s in acl["subjects"]}
 
 
 def test_acl_of_a_nested_namespace():
