@@ -49,22 +49,24 @@ def router_config(
         "mode": "router",
         "listen": {"endpoints": list(listen)},
         "scouting": {"multicast": {"enabled": False}},
-        "transport": {
-            "link": {
-                "tx": {"lease": bus.LEASE_MS},
-                "rx": {"max_message_size": bus.MAX_MESSAGE},
-            },
-            "shared_memory": {"enabled": False},
-        },
     }
+    # the same lease and limits every Brooks process gets (brooks.bus.config), and the lock
+    settings = {"transport/link/tx/lease": str(bus.LEASE_MS), **bus.LIMITS}
     if credentials:
-        settings = bus.auth.router_settings(credentials, namespace)
-        dictionary = json.loads(settings["transport/auth/usrpwd/dictionary_file"])
-        conf["transport"]["auth"] = {"usrpwd": {"dictionary_file": dictionary}}
-        conf["access_control"] = json.loads(settings["access_control"])
+        settings.update(bus.auth.router_settings(credentials, namespace))
+    for key, value in settings.items():
+        _nest(conf, key, json.loads(value))
     if tls:
         conf["transport"]["link"]["tls"] = dict(tls)
     return conf
+
+
+def _nest(conf: dict, key: str, value) -> None:
+    """Set ``conf[a][b][c] = value`` for the Zenoh config path ``key`` = ``a/b/c``."""
+    *parents, last = key.split("/")
+    for part in parents:
+        conf = conf.setdefault(part, {})
+    conf[last] = value
 
 
 def cli_credentials(argv: list[str]) -> int:
