@@ -35,6 +35,7 @@ from brooks.launch.scenario import (
     evaluate,
     load_scenario,
 )
+from brooks.launch.seedmetrics import seed_metrics
 from brooks.launch.supervisor import Supervisor
 from brooks.launch.table import StackOptions, build_table, robot_ids
 from brooks.launch.tablewatch import TableWatch
@@ -147,6 +148,7 @@ def report(result: dict, scenario: Scenario, rec, watch, driver, wall: float, dt
     truth = sorted(rec.truth.values(), key=lambda t: (t.tick, t.robot))
     set_point = follow_set_point(opts)
     m = run_metrics(truth, list(rec.odom.values()), status, ticks, dt, wall, set_point, rec.robots)
+    m.update(seed_metrics(truth, list(rec.odom.values()), status, opts, scenario.centre, set_point))
     m["seed"], m["mode"], m["map"] = opts.seed, opts.mode, opts.map
     m["ticks_recorded"] = len({t.tick for t in truth})
     m["resets_seen"] = max(len(rec.segments) - 1, 0)
@@ -299,7 +301,7 @@ def cli(argv: list[str]) -> int:
     )
     if opts.mode == "lockstep" and not renumbered:
         opts = replace(opts, pause_at=ticks)  # end on exactly tick N: the same map every run
-    scenario = Scenario(opts, ticks, base.description, base.expect, base.events)
+    scenario = Scenario(opts, ticks, base.description, base.expect, base.events, base.centre)
     return node.run(args, main, scenario, args.out)
 
 

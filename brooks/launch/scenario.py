@@ -7,6 +7,7 @@
     mode = "lockstep"
     behaviours = ["avoid", "cruise"]
     start = { x = 2.5, y = 3.0, theta_deg = 0 }   # or [x, y, theta_rad]
+    centre = { x = 6.0, y = 6.0, r = 3.5 }        # a shape's middle, m: the centre_* metrics
     [params.cruise]
     vel = 0.2
     [expect]                       # metric = "OP VALUE"; dotted names reach into tables
@@ -51,6 +52,7 @@ KNOWN = {
     "sonar",
     "odom_error",
     "events",
+    "centre",
 }
 SCHEDULED_OPS = ("kill", "start", "restart", "swap", "reset", "pause")
 """Events the scenario asks for: their effects for a bounded number of ticks are no fault."""
@@ -107,6 +109,7 @@ class Scenario:
     description: str = ""
     expect: dict[str, str] = field(default_factory=dict)
     events: tuple[Event, ...] = ()
+    centre: tuple[float, float, float] | None = None  # x, y, r m (brooks.launch.seedmetrics)
 
 
 def _start(value, source) -> tuple[float, float, float]:
@@ -116,6 +119,15 @@ def _start(value, source) -> tuple[float, float, float]:
         theta = value.get("theta", math.radians(value.get("theta_deg", 0.0)))
         return float(value["x"]), float(value["y"]), float(theta)
     raise ScenarioError(f"{source}: start: expected [x, y, theta_rad] or {{x, y, theta_deg}}")
+
+
+def _centre(value, source) -> tuple[float, float, float]:
+    if isinstance(value, dict) and set(value) == {"x", "y", "r"}:
+        x, y, r = (value[k] for k in ("x", "y", "r"))
+        if all(isinstance(v, int | float) and not isinstance(v, bool) for v in (x, y, r)):
+            if math.isfinite(x) and math.isfinite(y) and math.isfinite(r) and r > 0:
+                return float(x), float(y), float(r)
+    raise ScenarioError(f"{source}: centre: expected {{x, y, r}} in m with r > 0")
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -149,12 +161,14 @@ def load_scenario(path: str | Path) -> Scenario:
     ticks = int(data.get("ticks", 600))
     events = parse_events(data.get("events", []), f"{path}: events")
     check_event_ticks(events, ticks, f"{path}: events")
+    centre = _centre(data["centre"], path) if "centre" in data else None
     return Scenario(
         StackOptions(viewer=False, **opts),
         ticks,
         str(data.get("description", "")),
         expect,
         events,
+        centre,
     )
 
 
