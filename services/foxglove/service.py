@@ -1,0 +1,397 @@
+"""``brooks foxglove``: bridge a running stack to Foxglove, live over its WebSocket protocol
+(``--port``, default 8765) and/or into a Foxglove-native MCAP file (``--mcap FILE``).
+
+A read-only client (the viewer's role): it subscribes to the stack's topics and asks the
+simulator for the world and each robot's info and the mapper for the map so far, so it joins at
+any time; it never holds a controller token, so a lock-step simulator never waits for it. Zenoh
+callbacks only decode and queue (``brooks.bus.Inbox``, one per topic, each topic's size limit and
+message class enforced); this process's main thread translates (``translate.Translator``) and
+sends (``sinks.Sinks``). On SIGTERM or SIGINT it translates what is queued, sends each robot's
+last map cloud and closes the MCAP file, which is then complete and readable.
+
+Exit status: 0 after a stop; 1, with one line, when no stack answers within
+``CONNECT_TIMEOUT_S``, the WebSocket port is taken or the MCAP file cannot be created; 2 for a
+bad flag (``--mcap`` in a missing or read-only folder included).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import queue
+import socket
+import sys
+import threading
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+from brooks.services.foxglove import shapes
+from brooks.services.foxglove.sinks import BindError, Sinks
+from brooks.services.foxglove.translate import CLOUD_PERIOD, Translator, topics_of
+
+from brooks import bus, messages, node
+from brooks.codec import max_bytes
+from brooks.keys import Keys
+from brooks.logs import clip
+
+log = logging.getLogger("brooks.foxglove")
+
+CONNECT_TIMEOUT_S = 2.0
+"""s to reach the router before saying that no stack is running."""
+MAX_ROBOTS = 256
+"""Robots taken from a WorldInfo (the simulator is measured up to 100)."""
+MAX_UNLISTED = 16
+"""Robots accepted from messages before the WorldInfo says which exist."""
+QUEUE_MAX = 16384
+"""Messages waiting for the main thread; more are dropped and counted (it is far faster)."""
+PROGRESS_S = 10.0
+"""s wall between two progress lines in the log."""
+TOPICS = (
+    ("clock", messages.Clock),
+    ("*/truth", messages.Truth),
+    ("*/odom", messages.Odom),
+    ("*/sonar", messages.Sonar),
+    ("*/map/pose", messages.Pose),
+    ("*/map/points", messages.MapPoints),
+    ("*/map/lines", messages.MapLines),
+    ("*/arbiter/status", messages.ArbiterStatus),
+)
+"""What the bridge subscribes to under ``<ns>/``, with each topic's message class."""
+
+
+@dataclass
+class FoxgloveOptions:
+    """The bridge's settings (the cli's flags)."""
+
+    host: str = "127.0.0.1"
+    port: int | None = 8765  # WebSocket port; 0: any free one; None: no server (--no-server)
+    mcap: Path | None = None  # Foxglove-native MCAP to write
+    cloud_period: float = CLOUD_PERIOD  # s of sim time between sends of a robot's map cloud
+
+
+class FoxgloveNode:
+    """The bridge's Zenoh side: subscriptions into one bounded queue, and an asker thread that
+    fetches the world, each robot's info and each mapper's snapshot into the same queue, so the
+    translator runs on one thread only."""
+
+    def __init__(self, session, keys: Keys, retry: float = 1.0, query_timeout: float = 0.5):
+        self.session, self.keys = session, keys
+        self.retry, self.query_timeout = retry, query_timeout
+        self.queue: queue.Queue = queue.Queue(maxsize=QUEUE_MAX)
+        self.dropped = 0
+        self.robots: set[str] = set()  # the world's, or seen on a key before it was known
+        self.listed = False  # the world's robot list is known
+        self.unknown = 0  # messages of a robot the world does not list, dropped
+        self.answered: set[str] = set()  # keys whose query has been answered
+        self.lock = threading.Lock()
+        self.subs, self.inboxes = [], []
+        for topic, cls in TOPICS:
+            inbox = bus.Inbox(cls, name=f"foxglove {topic}")
+            self.inboxes.append(inbox)
+            inbox.on_message = self._handler(inbox, topic)
+            self.subs.append(session.declare_subscriber(f"{keys.ns}/{topic}", inbox))
+
+    def _handler(self, inbox: bus.Inbox, topic: str):
+        """The on_message of one topic: the key must name the message's robot; then queue."""
+        ns, suffix = self.keys.ns, topic.removeprefix("*/")
+        per_robot = topic.startswith("*/")
+
+        def on_message(key: str, msg) -> None:
+            if per_robot:
+                if key != f"{ns}/{msg.robot}/{suffix}":
+                    inbox.reject(key, f"robot {clip(msg.robot, 80)!r} differs from the key")
+                    return
+                if not self.admit(msg.robot):
+                    return
+            self.put(key, msg)
+
+        return on_message
+
+    def admit(self, robot: str) -> bool:
+        """Is ``robot`` one to bridge: listed by the world, or (before the world is known) one
+        of the first ``MAX_UNLISTED`` seen? Others are counted in ``unknown`` and dropped."""
+        with self.lock:
+            if robot in self.robots:
+                return True
+            if not self.listed and len(self.robots) < MAX_UNLISTED:
+                self.robots.add(robot)
+                return True
+            self.unknown += 1
+            return False
+
+    @property
+    def rejected(self) -> int:
+        """Messages the inboxes refused (undecodable, oversized, wrong class or key)."""
+        return sum(inbox.rejected for inbox in self.inboxes)
+
+    def put(self, key: str, msg) -> None:
+        """Queue one message for the main thread, or drop and count it if the queue is full."""
+        try:
+            self.queue.put_nowait((key, msg))
+        except queue.Full:
+            self.dropped += 1
+            if self.dropped == 1 or self.dropped % 1000 == 0:
+                log.warning("foxglove queue full: %d messages dropped", self.dropped)
+
+    def ask_loop(self, stop: threading.Event) -> None:
+        """Until ``stop``: ask, every ``retry`` s, for what has not been answered yet."""
+        while not stop.is_set():
+            self.poll()
+            stop.wait(self.retry)
+
+    def poll(self) -> None:
+        """Ask the world (its robot list), then each robot's info and map snapshot, once each."""
+        k = self.keys
+        world = self._ask(k.world(), messages.WorldInfo)
+        if world is not None:
+            with self.lock:
+                self.robots, self.listed = set(world.robots[:MAX_ROBOTS]), True
+        with self.lock:
+            robots = sorted(self.robots)
+        for r in robots:
+            self._ask(k.robot_info(r), messages.RobotInfo)
+            self._ask(k.map_snapshot(r), messages.MapSnapshot)
+
+    def _ask(self, key: str, expected: type):
+        """Query ``key`` unless answered before; the reply is queued (and returned)."""
+        if key in self.answered:
+            return None
+        limit = max_bytes(expected)
+        try:
+            for reply in self.session.get(key, timeout=self.query_timeout):
+                if reply.ok is None:
+                    continue
+                try:
+                    if len(reply.ok.payload) > limit:  # before copying it out
+                        raise bus.DecodeError(f"reply of {len(reply.ok.payload)} bytes")
+                    msg = bus.decode(reply.ok.payload.to_bytes(), expected)
+                except bus.DecodeError as exc:
+                    log.warning("bad reply on %s: %s", clip(key), clip(exc))
+                    continue
+                self.answered.add(key)
+                self.put(key, msg)
+                return msg
+        except Exception as exc:  # zenoh errors while the router is away or closing
+            log.debug("query %s failed: %s", key, exc)
+        return None
+
+    def close(self) -> None:
+        """Undeclare the subscriptions (the session is the caller's to close)."""
+        for s in self.subs:
+            s.undeclare()
+
+
+class Bridge:
+    """The main thread's loop: queued Brooks messages through the translator into the sinks."""
+
+    def __init__(self, node_: FoxgloveNode, translator: Translator, sinks: Sinks):
+        self.node, self.translator, self.sinks = node_, translator, sinks
+        self.received = 0
+
+    def handle(self, key: str, msg) -> None:
+        """Translate one message and send what it becomes."""
+        self.received += 1
+        if isinstance(msg, messages.Clock):
+            self.sinks.time(shapes.nanos(msg.t))
+        elif isinstance(msg, messages.WorldInfo):
+            log.info("world %s: %d walls, robots %s", clip(msg.name, 80), len(msg.walls) // 4,
+                     clip(",".join(msg.robots), 200))  # fmt: skip
+        elif isinstance(msg, messages.RobotInfo):
+            log.info("%s: info, %d sonars", msg.robot, len(msg.sonar_x))
+        elif isinstance(msg, messages.MapSnapshot):
+            log.info("%s: snapshot of %d points, %d lines", msg.robot, len(msg.xy) // 2,
+                     len(msg.lines) // 4)  # fmt: skip
+        for topic, kind in topics_of(msg).items():
+            self.sinks.declare(topic, kind)
+        for out in self.translator.feed(key, msg):
+            self.sinks.log(out)
+
+    def run(self, stop: threading.Event) -> None:
+        """Until ``stop``: handle queued messages, resend latched topics to new subscribers,
+        log progress; then handle what is left and send the last map clouds."""
+        next_progress = time.monotonic() + PROGRESS_S
+        while not stop.is_set():
+            try:
+                self.handle(*self.node.queue.get(timeout=0.05))
+            except queue.Empty:
+                pass
+            self.sinks.resend()
+            if time.monotonic() >= next_progress:
+                next_progress += PROGRESS_S
+                log.info("%s", self.summary())
+        while True:
+            try:
+                self.handle(*self.node.queue.get_nowait())
+            except queue.Empty:
+                break
+        for out in self.translator.flush():
+            self.sinks.log(out)
+
+    def summary(self) -> str:
+        """Messages in and out so far, and what was dropped (and why)."""
+        sent, fox = self.sinks.sent, self.node
+        dropped = {
+            "rejected": fox.rejected,  # the inboxes': undecodable, oversized, wrong key
+            "unknown_robot": fox.unknown,
+            "queue_full": fox.dropped,
+            **self.translator.counts,
+        }
+        dropped = ", ".join(f"{k} {v}" for k, v in dropped.items() if v) or "none"
+        return (
+            f"{self.received} messages in, {sum(sent.values())} out on {len(sent)} topics; "
+            f"dropped: {dropped}"
+        )
+
+
+def refused(endpoints: list[str]) -> bool:
+    """True only when every endpoint is plain TCP and refuses a connection at once: no router
+    there, so say so now rather than after the connect timeout (``brooks.launch.ctl``'s rule;
+    a service may not import the launch floor)."""
+    for endpoint in endpoints:
+        proto, _, address = endpoint.partition("/")
+        host, _, port = address.split("#")[0].rpartition(":")
+        if proto != "tcp" or not port.isdigit():
+            return False
+        try:
+            socket.create_connection((host.strip("[]"), int(port)), timeout=0.5).close()
+            return False
+        except ConnectionRefusedError:
+            continue
+        except OSError:  # unreachable, timed out, unresolved: let Zenoh say
+            return False
+    return bool(endpoints)
+
+
+def open_bus(cfg: bus.BusConfig, fallback: bool):
+    """A session on ``cfg``'s router, or None when none answers within its connect timeout
+    (``fallback``: the credentials were found by default: try once without, for an
+    ``--insecure`` stack)."""
+    if refused(cfg.connect):
+        return None
+    try:
+        return bus.open_session(cfg)
+    except bus.CredentialsError:
+        raise
+    except Exception:  # zenoh.ZError: nothing answered in time, or the login was refused
+        if not (fallback and cfg.credentials):
+            return None
+        try:
+            return bus.open_session(replace(cfg, credentials=None))
+        except Exception:
+            return None
+
+
+def say(text: str) -> None:
+    """One line for the user, on stderr."""
+    print(f"brooks foxglove: {text}", file=sys.stderr, flush=True)
+
+
+def main(
+    bus_cfg: bus.BusConfig,
+    options: FoxgloveOptions,
+    stop: threading.Event | None = None,
+    fallback: bool = False,
+) -> int:
+    """Bridge until ``stop``; 1 with one line when no stack answers, the WebSocket port cannot
+    be bound or the MCAP file cannot be opened."""
+    stop = stop or threading.Event()
+    try:
+        session = open_bus(bus_cfg, fallback)
+    except bus.CredentialsError as exc:
+        say(str(exc))
+        return 1
+    if session is None:
+        where = ", ".join(bus_cfg.connect) or "(no endpoint)"
+        say(
+            f"no Brooks stack reachable at {where} (is `brooks up` running? if it used "
+            f"--port N, add --connect tcp/127.0.0.1:N)"
+        )
+        return 1
+    with session:
+        fox = FoxgloveNode(session, bus_cfg.keys)
+        try:
+            sinks = Sinks(options.host, options.port, options.mcap)
+        except BindError as exc:
+            fox.close()
+            say(f"{exc} (pick another with --port)")
+            return 1
+        except (OSError, RuntimeError) as exc:  # the MCAP file could not be created
+            fox.close()
+            say(f"cannot write {options.mcap}: {clip(exc)}")
+            return 1
+        bridge = Bridge(fox, Translator(options.cloud_period), sinks)
+        try:
+            with node.tokens(session, bus_cfg.keys.alive("foxglove")):
+                where = sinks.url or "no WebSocket server"
+                also = f", writing {options.mcap}" if options.mcap else ""
+                print(f"brooks foxglove: {where}{also}", flush=True)
+                asker = threading.Thread(target=fox.ask_loop, args=(stop,), daemon=True)
+                asker.start()
+                bridge.run(stop)
+                fox.close()
+                asker.join(2.0)
+        finally:
+            sinks.close()
+        say(("wrote " + str(options.mcap) + ": " if options.mcap else "") + bridge.summary())
+    return 0
+
+
+def writable_file(text: str) -> Path:
+    """An argparse ``type`` for a file to write: its folder must exist and be writable, and it
+    must not be a folder (exit 2 otherwise, before anything starts)."""
+    path = Path(text).expanduser()
+    folder = path.parent if str(path.parent) else Path(".")
+    if path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text}: is a folder")
+    if not folder.is_dir():
+        raise argparse.ArgumentTypeError(f"{text}: no folder {folder}")
+    if not os.access(folder, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
+        raise argparse.ArgumentTypeError(f"{text}: not writable")
+    return path
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The cli's flags: WebSocket address, the MCAP file, the cloud period; log and bus flags."""
+    p = node.parser("brooks foxglove", __doc__.splitlines()[0].strip("`"), "viewer")
+    p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
+    p.add_argument(
+        "--port",
+        type=node.number(int, 0, 65535),
+        default=8765,
+        help="Foxglove WebSocket port (default 8765; 0 = any free port)",
+    )
+    p.add_argument("--mcap", type=writable_file, metavar="FILE", help="also write this MCAP")
+    p.add_argument(
+        "--no-server", action="store_true", help="no WebSocket server: only write --mcap"
+    )
+    p.add_argument(
+        "--cloud-period",
+        type=node.number(float, 0, 3600),
+        default=CLOUD_PERIOD,
+        help=f"s of sim time between sends of a map's whole point cloud (default {CLOUD_PERIOD})",
+    )
+    return p
+
+
+def cli(argv: list[str]) -> int:
+    """``brooks foxglove``: parse and check the flags (exit 2 on bad ones), then bridge."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.no_server and args.mcap is None:
+        parser.error("--no-server needs --mcap FILE (there would be nowhere to send to)")
+    bus_cfg = bus.bus_from_args(args, parser)
+    if bus_cfg.connect_timeout is None:
+        bus_cfg.connect_timeout = CONNECT_TIMEOUT_S
+    fallback = bus_cfg.credentials is None
+    default = bus.auth.default_dir(bus_cfg.namespace)
+    if fallback and bus.auth.has_secret(default, "viewer"):
+        bus_cfg.credentials = str(default)  # the folder `brooks up` made
+    options = FoxgloveOptions(
+        host=args.host,
+        port=None if args.no_server else args.port,
+        mcap=args.mcap,
+        cloud_period=args.cloud_period,
+    )
+    return node.run(args, main, bus_cfg, options, fallback=fallback)
