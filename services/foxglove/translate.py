@@ -279,7 +279,7 @@ class Translator:
         return self.clouds.setdefault(robot, Cloud())
 
     def _start_over(self, robot: str, cloud: Cloud) -> list[Out]:
-        """The mapper began a new map (a batch numbered 0 after others): forget the points, and
+        """The mapper began a new map (batch 0 after later ones): forget the points, and
         clear the lines if some were shown."""
         self.points -= sum(len(c) for c in cloud.chunks) // 2
         self.clouds[robot] = Cloud()
@@ -292,7 +292,7 @@ class Translator:
         cloud, out = self._cloud(msg.robot, msg.epoch, msg.tick), []
         if cloud is None:
             return out
-        if msg.seq == 0 and cloud.seq >= 0:
+        if msg.seq == 0 and cloud.seq > 0:
             out = self._start_over(msg.robot, cloud)
             cloud = self.clouds[msg.robot]
         if msg.seq <= cloud.seq:
