@@ -28,7 +28,7 @@ from brooks.viewer.text import behaviour_text, clock_text, health_text
 from brooks.behaviour import registered
 from brooks.logs import clip
 from brooks.mapfile import format_map, from_flat
-from brooks.mapimage import render_png
+from brooks.mapimage import DASHBOARD_WIDTH_PX, render_png
 
 LABEL = 40
 """Characters of a behaviour name in a folder or button label."""
@@ -299,7 +299,8 @@ def map_download(snap: Snapshot, robot: str, kind: str) -> tuple[str, bytes, int
     name = f"{snap.world.name if snap.world else 'map'}-{r.robot}"
     data = from_flat(r.points[: r.n_points], r.lines, name=name)
     if kind == "png":
-        content = render_png(data, snap.world.walls if snap.world else [])
+        walls = snap.world.walls if snap.world else []
+        content = render_png(data, walls, min_width_px=DASHBOARD_WIDTH_PX)  # >= 1600 px wide
     else:
         content = format_map(data).encode()
     return f"{name}.{kind}", content, len(data.points)

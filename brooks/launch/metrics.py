@@ -198,3 +198,48 @@ def behaviour_metrics(
         out["follow_error_mean_m"] = None
         out["follow_error_p95_m"] = None
     return out
+
+
+def settle_faults(missing: list[tuple[str, int]], last: int, waited_s: float) -> list:
+    """The fault of a status that never came (``Recorder.settle``'s ``missing``): per robot
+    whose status of the last step ``last`` is missing, one line for the tail of missing steps
+    (what was still in transit when the run ended); gaps earlier are ``status_faults``'."""
+    out = []
+    for r in sorted({r for r, _ in missing}):
+        steps = {k for robot, k in missing if robot == r}
+        if last not in steps:
+            continue
+        first = last
+        while first - 1 in steps:
+            first -= 1
+        span = f"tick {last}" if first == last else f"ticks {first}-{last}"
+        what = f"got no arbiter status of {span} of {r} in {waited_s:.1f} s after the run's end"
+        out.append((first, "recorder", what))
+    return out
+
+
+def summary_lines(metrics: dict) -> list[str]:
+    """A few lines for a person: length, clearance, collisions, who won how much, the map."""
+    m = metrics
+    clearance = m.get("min_clearance_m")
+    near = "no ground truth" if clearance is None else f"least clearance {clearance:.3f} m"
+    lines = [
+        f"run: {m.get('ticks')} ticks ({m.get('sim_time_s')} s simulated, "
+        f"{m.get('wall_time_s')} s wall), {m.get('ticks_recorded', 0)} recorded",
+        f"path: {m.get('distance_m', 0.0):.2f} m, {near}, "
+        f"{m.get('collision_ticks', 0)} collision ticks",
+    ]
+    share = sorted(m.get("behaviour_share", {}).items(), key=lambda kv: (-kv[1], kv[0]))
+    if share:
+        lines.append("won: " + ", ".join(f"{n} {v:.1%}" for n, v in share if v > 0))
+    if "map_points" in m:
+        cov, false = m.get("map_line_coverage"), m.get("map_line_false_frac")
+        text = f"map: {m['map_points']} points"
+        if cov is not None and false is not None:
+            text += f", line coverage {cov:.2f}, false line share {false:.2f}"
+        lines.append(text)
+    checks = m.get("checks", [])
+    if checks:
+        held = sum(1 for c in checks if c["ok"])
+        lines.append(f"checks: {held} of {len(checks)} held")
+    return lines

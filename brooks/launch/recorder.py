@@ -14,19 +14,31 @@ odometry and status are kept raw on Zenoh's thread with the segment they arrived
 after the run (``finish``): a message goes to the newest segment, at most one past its arrival's,
 whose epoch it carries and whose ticks cover its tick (a status of the old epoch that arrives
 just after a reset still lands in the old segment). Messages placed past step N are dropped.
+A tick's status leaves the arbiter after its command, so it may still be on its way when the
+run's last Truth is in: ``settle`` waits (bounded) for the status of every recorded step.
+
+``trace_rows`` joins the three records per (robot, step) into the rows of ``OUT/trace.csv``
+(``write_trace``; the columns are ``TRACE_COLUMNS`` then two per behaviour, docs/scenarios.md).
 """
 
 from __future__ import annotations
 
+import csv
 import logging
 import threading
 import time
 from dataclasses import dataclass, replace
+from pathlib import Path
 
 from brooks.codec import DecodeError, decode
 from brooks.messages import ArbiterStatus, Odom, Truth
 
 log = logging.getLogger("brooks.run")
+
+SETTLE_S = 30.0
+"""s at most that ``settle`` waits for the last statuses (a busy 2-core machine is slow)."""
+QUIET_S = 2.0
+"""s without a new status after which ``settle`` stops waiting (the arbiter sends no more)."""
 
 
 @dataclass
@@ -65,6 +77,9 @@ class Recorder:
         self.raw: list[tuple[type, bytes, int]] = []  # (type, payload, segment at arrival)
         self.armed = False  # Truth before ``arm`` is not recorded (real time: the sim runs
         # before the stack is ready, and status could lag its subscription's set-up)
+        self._decoded: list[tuple[object, int]] = []  # (message or None, segment at arrival)
+        self._have: set[tuple[str, int]] = set()  # (robot, step) with a status decoded
+        self.settle_s = 0.0  # s the last ``settle`` waited
         self._watches: list[tuple[int, threading.Event]] = []
         self._lock = threading.Lock()
         self.subs = []
@@ -131,39 +146,54 @@ class Recorder:
                     return step
         return None
 
-    def settle(self, timeout: float) -> bool:
-        """Wait (up to ``timeout`` s) for every robot's status of the last step recorded.
-
-        The status of a tick leaves the arbiter after that tick's Truth has reached us, so
-        ``done`` alone would miss the last one. Only messages that arrived since the call (and
-        a few before) are decoded. True once all are in."""
-        want = set(self.robots)
-        seen = max(0, len(self.raw) - 8 * len(self.robots))
-        deadline = time.monotonic() + timeout
-        while True:
-            end = len(self.raw)
-            for cls, data, arrived in self.raw[seen:end]:
-                if cls is not ArbiterStatus:
-                    continue
-                try:
-                    msg = decode(data, cls)
-                except DecodeError:
-                    continue
-                if self.place(msg, arrived) == min(self.step, self.ticks):
-                    want.discard(msg.robot)
-            seen = end
-            if not want or time.monotonic() >= deadline:
-                return not want
-            time.sleep(0.01)
-
-    def finish(self) -> None:
-        """Decode the recorded odometry and status and file them by (robot, run step)."""
-        tables = {Odom: self.odom, ArbiterStatus: self.status}
-        for cls, data, arrived in list(self.raw):
+    def _drain(self) -> None:
+        """Decode the raw messages that came since the last call (kept in ``self._decoded``)."""
+        end = len(self.raw)
+        for cls, data, arrived in self.raw[len(self._decoded) : end]:
             try:
                 msg = decode(data, cls)
             except DecodeError as exc:
                 log.warning("recorder: rejected a message: %s", exc)
+                msg = None
+            self._decoded.append((msg, arrived))
+            if isinstance(msg, ArbiterStatus):
+                step = self.place(msg, arrived)
+                if step is not None:
+                    self._have.add((msg.robot, step))
+
+    def pending(self) -> list[tuple[str, int]]:
+        """(robot, step) of every recorded step 0..last whose ArbiterStatus has not come."""
+        self._drain()
+        last = min(self.step, self.ticks)
+        return [(r, k) for r in self.robots for k in range(last + 1) if (r, k) not in self._have]
+
+    def settle(self, timeout: float = SETTLE_S, quiet: float = QUIET_S) -> list[tuple[str, int]]:
+        """Wait for the ArbiterStatus of every recorded step; the (robot, step) still missing.
+
+        The status of a tick leaves the arbiter after its command, so the simulator may be at
+        the next tick (and the run over) before it arrives. The wait ends when every status is
+        in, when none has come for ``quiet`` s (a dead or stopped arbiter sends no more), or
+        after ``timeout`` s in all (bounded: a busy machine may trickle them in)."""
+        start = time.monotonic()
+        missing = self.pending()
+        since, count = start, len(missing)
+        while missing:
+            now = time.monotonic()
+            if now - start >= timeout or now - since >= quiet:
+                break
+            time.sleep(0.01)
+            missing = self.pending()
+            if len(missing) != count:
+                since, count = time.monotonic(), len(missing)
+        self.settle_s = time.monotonic() - start
+        return missing
+
+    def finish(self) -> None:
+        """Decode the recorded odometry and status and file them by (robot, run step)."""
+        self._drain()
+        tables = {Odom: self.odom, ArbiterStatus: self.status}
+        for msg, arrived in self._decoded:
+            if msg is None:
                 continue
             step = self.place(msg, arrived)
             if step is None:
@@ -171,7 +201,7 @@ class Recorder:
                 continue
             if step > self.ticks:
                 continue
-            table = tables[cls]
+            table = tables[type(msg)]
             if (msg.robot, step) in table:
                 self.duplicates += 1
                 continue
@@ -181,3 +211,51 @@ class Recorder:
         """Drop the recorder's subscribers."""
         for s in self.subs:
             s.undeclare()
+
+
+TRACE_COLUMNS = (
+    "tick", "robot", "x", "y", "theta", "clearance", "collided",
+    "odom_x", "odom_y", "odom_theta", "winner", "cmd_v", "cmd_heading", "cmd_rot_vel", "missing",
+)  # fmt: skip
+"""The fixed columns of trace.csv; then ``NAME.state`` and ``NAME.answered`` per behaviour."""
+
+
+def trace_rows(rec: Recorder) -> tuple[list[str], list[dict]]:
+    """(columns, rows) of the trace: one row per recorded (step, robot) in that order, ground
+    truth joined with that step's odometry and arbiter status (None where one did not come)."""
+    names = sorted({b.name for s in rec.status.values() for b in s.behaviours})
+    columns = list(TRACE_COLUMNS) + [f"{n}.{f}" for n in names for f in ("state", "answered")]
+    rows = []
+    for t in sorted(rec.truth.values(), key=lambda t: (t.tick, t.robot)):
+        o = rec.odom.get((t.robot, t.tick))
+        s = rec.status.get((t.robot, t.tick))
+        row = dict.fromkeys(columns)
+        row.update(tick=t.tick, robot=t.robot, x=t.x, y=t.y, theta=t.theta)
+        row.update(clearance=t.clearance, collided=t.collided)
+        if o is not None:
+            row.update(odom_x=o.x, odom_y=o.y, odom_theta=o.theta)
+        if s is not None:
+            row.update(winner=s.winner, cmd_v=s.cmd.v, missing=";".join(s.missing))
+            row.update(cmd_heading=s.cmd.heading, cmd_rot_vel=s.cmd.rot_vel)
+            for b in s.behaviours:
+                row[f"{b.name}.state"], row[f"{b.name}.answered"] = b.state, b.answered
+        rows.append(row)
+    return columns, rows
+
+
+def _cell(value) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return "1" if value else "0"
+    return repr(value) if isinstance(value, float) else str(value)
+
+
+def write_trace(path: str | Path, columns: list[str], rows: list[dict]) -> None:
+    """``rows`` as CSV: floats in full precision (two runs compare byte for byte), booleans
+    1/0, an absent value (no odometry or status that step) empty."""
+    with open(path, "w", newline="") as f:
+        out = csv.writer(f, lineterminator="\n")
+        out.writerow(columns)
+        for row in rows:
+            out.writerow([_cell(row[c]) for c in columns])

@@ -2,10 +2,13 @@
 
     brooks map info FILE                 counts, bounds (m) and start pose
     brooks map render FILE -o out.png    draw it (``--scale`` px per m)
+    brooks map render FILE --over TRUE.map [--trace trace.csv] -o out.png
+                                         the run figure: FILE over the true walls, the path
     brooks map convert FILE -o out.map   normalise (recount the header, mm integers)
     brooks map save [--robot r0] -o out.map|out.png [bus flags]   fetch the mapper's snapshot
 
-A file that does not parse prints ``file:line: reason`` and exits 2.
+A file that does not parse (a map or a trace) prints ``file:line: reason`` and exits 2; an
+output that cannot be written prints ``file: cannot write: reason`` and exits 1.
 """
 
 from __future__ import annotations
@@ -17,8 +20,9 @@ from pathlib import Path
 
 from brooks import bus, node
 from brooks.mapfile import MapError, from_flat, load_map, save_map
-from brooks.mapimage import render_png
+from brooks.mapimage import SCALE, render_png
 from brooks.messages import MapSnapshot, RobotInfo
+from brooks.runplot import TraceError, draw_run, read_trace
 
 
 def _load(path: str):
@@ -46,15 +50,32 @@ def cmd_info(args) -> int:
 
 
 def cmd_write(args) -> int:
-    """``render`` (a PNG at ``--scale`` px per m) or ``convert`` (``save_map`` by suffix) a
-    map file to ``--output``; 2 if it does not parse."""
+    """``render`` (a PNG at ``--scale`` px per m, or with ``--over``/``--trace`` the run figure
+    of brooks/runplot.py) or ``convert`` (``save_map`` by suffix) a map file to ``--output``;
+    2 if an input does not parse, 1 if the output cannot be written."""
     data = _load(args.file)
     if data is None:
         return 2
-    if args.cmd == "render":
-        Path(args.output).write_bytes(render_png(data, scale=args.scale))
-    else:
-        save_map(data, args.output)
+    figure = args.cmd == "render" and (args.over or args.trace)
+    truth = _load(args.over) if figure and args.over else None
+    if figure and args.over and truth is None:
+        return 2
+    try:
+        rows = read_trace(args.trace) if figure and args.trace else []
+    except TraceError as exc:
+        print(str(exc), file=sys.stderr)
+        return 2
+    try:
+        if figure:
+            title = f"{args.file} over {args.over}" if args.over else str(args.file)
+            draw_run(args.output, truth.lines if truth else (), rows, data, title)
+        elif args.cmd == "render":
+            Path(args.output).write_bytes(render_png(data, scale=args.scale or SCALE))
+        else:
+            save_map(data, args.output)
+    except OSError as exc:
+        print(f"{args.output}: cannot write: {exc.strerror or exc}", file=sys.stderr)
+        return 1
     print(f"wrote {args.output}")
     return 0
 
@@ -84,12 +105,15 @@ def cli(argv: list[str]) -> int:
     sub = parser.add_subparsers(dest="cmd", required=True)
     p = sub.add_parser("info", help="counts, bounds and start pose")
     p.add_argument("file")
-    p = sub.add_parser("render", help="draw a .map to PNG")
+    p = sub.add_parser("render", help="draw a .map to PNG (with --over: over the true walls)")
     p.add_argument("file")
     p.add_argument("-o", "--output", required=True)
     p.add_argument(
-        "--scale", type=node.positive(float), default=50.0, help="pixels per metre (default 50)"
+        "--scale", type=node.positive(float), default=None, help="pixels per metre (default 50)"
     )
+    p.add_argument("--over", metavar="TRUE.map", help="true walls to draw the map over")
+    p.add_argument("--trace", metavar="trace.csv", help="a brooks run trace: the path to draw")
+    render = p
     p = sub.add_parser("convert", help="normalise a .map")
     p.add_argument("file")
     p.add_argument("-o", "--output", required=True)
@@ -101,6 +125,8 @@ def cli(argv: list[str]) -> int:
     )
     bus.add_bus_args(p, "viewer")
     args = parser.parse_args(argv)
+    if args.cmd == "render" and args.scale is not None and (args.over or args.trace):
+        render.error("--scale is for the plain picture; the figure of --over/--trace has one size")
     if args.cmd == "save":
         return cmd_save(args, bus.bus_from_args(args, p))
     return cmd_info(args) if args.cmd == "info" else cmd_write(args)

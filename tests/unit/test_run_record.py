@@ -3,15 +3,25 @@ across resets, the control counters, the faults and what the scenario's events e
 
 from __future__ import annotations
 
+import threading
+import time
+
 import pytest
 
 from brooks.codec import encode
 from brooks.launch.events import Fired, excuses, swapped_in, token_name
-from brooks.launch.metrics import Excuses, run_metrics, status_faults
-from brooks.launch.recorder import Recorder
+from brooks.launch.metrics import (
+    Excuses,
+    run_metrics,
+    settle_faults,
+    status_faults,
+    summary_lines,
+)
+from brooks.launch.recorder import TRACE_COLUMNS, Recorder, trace_rows, write_trace
 from brooks.launch.scenario import Event, ScenarioError, load_scenario, parse_events
 from brooks.launch.tablewatch import TableWatch
-from brooks.messages import ArbiterStatus, BehaviourStatus, Command, ServiceInfo, Truth
+from brooks.messages import ArbiterStatus, BehaviourStatus, Command, Odom, ServiceInfo, Truth
+from brooks.runplot import read_trace
 
 
 # scenario events ------------------------------------------------------------------------------
@@ -165,6 +175,99 @@ def test_truth_of_an_ended_epoch_is_not_recorded_again():
     for epoch, tick in ((3, 0), (3, 1), (4, 0), (3, 2), (4, 1)):
         rec._on_truth(_Sample(_truth(tick, epoch)))
     assert rec.step == 3 and len(rec.segments) == 2
+
+
+def _odom(tick, epoch=0, robot="r0"):
+    return Odom(robot, tick, tick * 0.1, tick * 0.01, 0.5, 0.25, 0.1, 0.0, 0, 0, False, epoch)
+
+
+def test_settle_waits_for_the_status_of_every_recorded_tick():
+    """The flake: the run's last Truth is in while the statuses of ticks 8 and 9 are still on
+    their way (they leave the arbiter after the command that let the sim step). ``settle``
+    waits for them (they come 0.3 s late here), so every tick has its status."""
+    rec = _recorder(ticks=9)
+    keep = rec._keeper(ArbiterStatus)
+    for k in range(10):
+        rec._on_truth(_Sample(_truth(k, 1)))
+        if k < 8:
+            keep(_Sample(_status(k, 1)))
+    assert rec.done.is_set() and rec.pending() == [("r0", 8), ("r0", 9)]
+    late = threading.Timer(0.3, lambda: [keep(_Sample(_status(k, 1))) for k in (8, 9)])
+    late.start()
+    t0 = time.monotonic()
+    assert rec.settle(timeout=5.0, quiet=2.0) == []
+    assert 0.25 < time.monotonic() - t0 < 1.5
+    rec.finish()
+    assert sorted(k for _, k in rec.status) == list(range(10))
+
+
+def test_a_status_that_never_comes_is_waited_for_a_bounded_time_and_said():
+    """An arbiter that stopped after tick 6: settle gives up once nothing came for ``quiet``
+    s; the tail 7-9 is a fault line of its own (the gap at 3 is status_faults')."""
+    rec = _recorder(ticks=9)
+    for k in range(10):
+        rec._on_truth(_Sample(_truth(k, 1)))
+        if k <= 6 and k != 3:
+            rec._keeper(ArbiterStatus)(_Sample(_status(k, 1)))
+    t0 = time.monotonic()
+    missing = rec.settle(timeout=5.0, quiet=0.3)
+    assert 0.25 < time.monotonic() - t0 < 1.5
+    assert missing == [("r0", 3), ("r0", 7), ("r0", 8), ("r0", 9)]
+    assert settle_faults(missing, 9, rec.settle_s) == [
+        (7, "recorder", "got no arbiter status of ticks 7-9 of r0 in 0.3 s after the run's end")
+    ]
+    assert settle_faults([("r0", 3)], 9, 0.3) == []  # only a gap, not the tail
+
+
+def test_the_trace_joins_truth_odometry_and_status_and_reads_back(tmp_path):
+    rec = _recorder(ticks=2)
+    for k in range(3):
+        rec._on_truth(_Sample(_truth(k, 1, x=0.1 * k)))
+        rec._keeper(Odom)(_Sample(_odom(k, 1)))
+        if k != 1:  # tick 1 had no command
+            rec._keeper(ArbiterStatus)(_Sample(_status(k, 1, winner="avoid" if k else "follow")))
+    rec.settle(timeout=0.5, quiet=0.1)
+    rec.finish()
+    columns, rows = trace_rows(rec)
+    assert columns == list(TRACE_COLUMNS) + [
+        "avoid.state", "avoid.answered", "follow.state", "follow.answered"
+    ]  # fmt: skip
+    write_trace(tmp_path / "trace.csv", columns, rows)
+    lines = (tmp_path / "trace.csv").read_text().splitlines()
+    assert lines[0].startswith("tick,robot,x,y,theta,clearance,collided,odom_x,odom_y,")
+    assert lines[1] == "0,r0,0.0,0.0,0.0,1.0,0,0.0,0.5,0.25,follow,0.0,,,,,1,,1"
+    assert lines[2] == "1,r0,0.1,0.0,0.0,1.0,0,0.01,0.5,0.25" + "," * 9  # no status: empty
+    assert lines[3].split(",")[10] == "avoid"
+    back = read_trace(tmp_path / "trace.csv")
+    assert [(r["tick"], r["x"], r["winner"]) for r in back] == [
+        (0, 0.0, "follow"),
+        (1, 0.1, ""),
+        (2, 0.2, "avoid"),
+    ]
+
+
+def test_the_summary_says_length_clearance_share_and_checks():
+    m = {
+        "ticks": 300,
+        "sim_time_s": 30.0,
+        "wall_time_s": 5.2,
+        "ticks_recorded": 301,
+        "distance_m": 12.345,
+        "min_clearance_m": 0.2345,
+        "collision_ticks": 0,
+        "behaviour_share": {"avoid": 0.1, "follow": 0.9, "none": 0.0},
+        "map_points": 500,
+        "map_line_coverage": 0.81,
+        "map_line_false_frac": 0.05,
+        "checks": [{"ok": True}, {"ok": False}],
+    }
+    assert summary_lines(m) == [
+        "run: 300 ticks (30.0 s simulated, 5.2 s wall), 301 recorded",
+        "path: 12.35 m, least clearance 0.234 m, 0 collision ticks",
+        "won: follow 90.0%, avoid 10.0%",
+        "map: 500 points, line coverage 0.81, false line share 0.05",
+        "checks: 1 of 2 held",
+    ]
 
 
 # control counters and faults -------------------------------------------------------------------

@@ -119,12 +119,15 @@ def test_map_download_png_is_the_core_picture_over_the_true_walls():
     filename, content, n = panel.map_download(mapped_snapshot(), "r0", "png")
     assert filename == "w-r0.png" and n == 2
     img = np.asarray(Image.open(io.BytesIO(content)).convert("RGB"))
-    assert (img.sum(axis=2) == 0).sum() >= 2 * 9  # two 3x3 black dots
-    assert (np.abs(img.astype(int) - mapimage.WALL).max(axis=2) == 0).any()  # the true wall
-    assert (np.abs(img.astype(int) - mapimage.LINE).max(axis=2) == 0).any()  # the map line
+    assert img.shape[1] >= 1600  # the dashboard's PNG: 1,600 px wide at least (was 467 px)
+    assert (img.sum(axis=2) == 0).sum() >= 2 * 9  # two black dots (grown with the scale)
+    wall = (np.abs(img.astype(int) - mapimage.WALL).max(axis=2) == 0).sum(axis=0)
+    line = (np.abs(img.astype(int) - mapimage.LINE).max(axis=2) == 0).sum(axis=0)
+    assert wall.max() >= 10 and line.max() >= 6  # clear strokes: the wall 10+ px thick, line 6+
     empty = Snapshot(None, None, {"r0": RobotState("r0")}, 0)
     name, png, n = panel.map_download(empty, "r0", "png")  # empty map: still a PNG
     assert name == "map-r0.png" and n == 0 and Image.open(io.BytesIO(png)).format == "PNG"
+    assert Image.open(io.BytesIO(png)).size[0] >= 1600
 
 
 @pytest.mark.parametrize(
