@@ -85,6 +85,7 @@ ARBITER_SCHEMA = {
                     "active": {"type": "boolean"},
                     "suppressed": {"type": "boolean"},
                     "required": {"type": "boolean"},
+                    "winner": {"type": "boolean", "description": "its name is the winner"},
                 },
             },
         },
@@ -266,8 +267,10 @@ class Translator:
         return [Out(f"/{msg.robot}/sonar", scene, shapes.nanos(msg.t))]
 
     def _on_ArbiterStatus(self, msg: m.ArbiterStatus) -> list[Out]:
-        out = Out(f"/{msg.robot}/arbiter", plain(msg), shapes.nanos(msg.t), "brooks.ArbiterStatus")
-        return [out]
+        row = plain(msg)
+        for b in row["behaviours"]:  # so a table of the rows shows who won
+            b["winner"] = b["name"] == msg.winner
+        return [Out(f"/{msg.robot}/arbiter", row, shapes.nanos(msg.t), "brooks.ArbiterStatus")]
 
     def _cloud(self, robot: str, epoch: int, tick: int) -> Cloud | None:
         """The robot's cloud for a map message of ``(epoch, tick)``; None (counted) for a late

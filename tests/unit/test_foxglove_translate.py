@@ -161,6 +161,7 @@ def test_arbiter_status_is_a_plain_json_row_per_tick():
         "avoid",
         "wander",
     ]
+    assert [b["winner"] for b in row["behaviours"]] == [True, False]
     assert row["cmd"]["v"] == 0.2 and row["cmd"]["heading"] is None
 
 
