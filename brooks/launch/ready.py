@@ -33,6 +33,8 @@ def expected_tokens(keys: Keys, table: list[ServiceSpec]) -> dict[str, set[str]]
             want.setdefault(keys.alive_controllers(spec.robot), set()).add("arbiter")
         elif spec.kind == "mapper":
             want[keys.alive_all()].add(f"mapper.{spec.robot}")
+        elif spec.kind == "recorder":  # a lock-step run is recorded from its first tick
+            want[keys.alive_all()].add("recorder")
     return want
 
 

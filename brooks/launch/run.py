@@ -39,7 +39,7 @@ from brooks.launch.seedmetrics import seed_metrics
 from brooks.launch.supervisor import Supervisor
 from brooks.launch.table import StackOptions, build_table, robot_ids
 from brooks.launch.tablewatch import TableWatch
-from brooks.launch.up import add_stack_args, options_from_args
+from brooks.launch.up import add_stack_args, options_from_args, record_path
 from brooks.mapfile import from_flat, save_map
 from brooks.mapmetrics import map_metrics
 from brooks.messages import MapSnapshot, Truth, WorldInfo
@@ -288,7 +288,8 @@ def cli(argv: list[str]) -> int:
             base = load_scenario(args.scenario)
         except ScenarioError as exc:
             parser.error(str(exc))
-    opts = options_from_args(args, parser, base.options, viewer=False)
+    record = record_path(args.record, args.out, parser)  # --record: OUT/recording.mcap
+    opts = options_from_args(args, parser, base.options, viewer=False, record=record)
     ticks = args.ticks if args.ticks is not None else base.ticks
     if ticks < 1:
         parser.error(f"--ticks {ticks}: must be at least 1")

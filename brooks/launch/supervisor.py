@@ -47,7 +47,9 @@ BACKOFF_MIN_S = 0.5
 BACKOFF_MAX_S = 10.0
 HEALTHY_AFTER_S = 30.0
 SWAP_TIMEOUT_S = 20.0
-STOP_ORDER = ("viewer", "behaviour", "arbiter", "mapper", "sim")
+STOP_ORDER = ("viewer", "foxglove", "behaviour", "arbiter", "recorder", "mapper", "sim")
+"""Kinds in the order ``shutdown`` stops them; the recorder before the mappers, whose final
+maps it asks for as it stops, and the simulator (a lock-step run is paused by then)."""
 TABLE_PERIOD_S = 1.0
 """s between two publications of the service table."""
 
@@ -125,11 +127,14 @@ class Supervisor:
             self.watch.wanted = frozenset(process_name(s.spec) for s in self.slots.values())
 
     def start_all(self) -> None:
-        """Start every row; a new stack is a new map, so each mapper's store is deleted first
-        (a restart later keeps it)."""
+        """Start every row; a new stack is a new map and a new recording, so each mapper's
+        store and the recorder's file are deleted first (a restart later keeps them: a
+        restarted recorder writes ``FILE-1.mcap`` beside the first, ``--no-clobber``)."""
         for slot in self.slots.values():
             if slot.spec.kind == "mapper":
                 self.store_path(slot.spec).unlink(missing_ok=True)
+            elif slot.spec.kind == "recorder" and "-o" in slot.spec.args:
+                Path(slot.spec.args[slot.spec.args.index("-o") + 1]).unlink(missing_ok=True)
         for slot in self.slots.values():
             self._spawn(slot)
 

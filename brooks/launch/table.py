@@ -47,6 +47,8 @@ class StackOptions:
     viewer_host: str = "127.0.0.1"  # the dashboard's bind address; beyond loopback it is locked
     lockstep_timeout: float = SimOptions.lockstep_timeout
     pause_at: int = 0  # the sim pauses once this tick is published (brooks run, lock-step)
+    record: str = ""  # a recorder row writing this MCAP file (brooks record); "": none
+    foxglove: int = 0  # a Foxglove bridge row on this WebSocket port (brooks foxglove); 0: none
 
 
 @dataclass(frozen=True)
@@ -163,7 +165,8 @@ def parse_params(items: list[str]) -> dict[str, str]:
 
 
 def build_table(opts: StackOptions) -> list[ServiceSpec]:
-    """The stack in start order: simulator, then per robot mapper, behaviours, arbiter; viewer.
+    """The stack in start order: simulator, then per robot mapper, behaviours, arbiter; viewer,
+    Foxglove bridge and recorder when asked for.
 
     Each arbiter gets ``--require`` with the table's behaviours whose class has ``required =
     True``: without one of them live and answering, it commands a stop."""
@@ -211,6 +214,12 @@ def build_table(opts: StackOptions) -> list[ServiceSpec]:
         if opts.viewer_host != "127.0.0.1":
             viewer += ("--host", opts.viewer_host)
         table.append(ServiceSpec("viewer", "viewer", viewer))
+    if opts.foxglove:
+        fox = ("foxglove", "--port", str(opts.foxglove))
+        table.append(ServiceSpec("foxglove", "foxglove", fox))
+    if opts.record:  # --no-clobber: a restarted recorder writes a new file beside the first
+        record = ("record", "-o", opts.record, "--no-clobber")
+        table.append(ServiceSpec("recorder", "recorder", record))
     return table
 
 

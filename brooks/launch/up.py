@@ -22,6 +22,7 @@ from brooks import bus, node
 from brooks.behaviour import registered
 from brooks.keys import DEFAULT_NAMESPACE, check_namespace
 from brooks.launch.ready import resume_when_ready
+from brooks.launch.record import check_output
 from brooks.launch.supervisor import Supervisor
 from brooks.launch.table import (
     DEFAULT_BEHAVIOURS,
@@ -131,7 +132,7 @@ def main(
     return 0
 
 
-SERVICE_KINDS = ("sim", "mapper", "behaviour", "arbiter", "viewer")
+SERVICE_KINDS = ("sim", "mapper", "behaviour", "arbiter", "viewer", "foxglove", "recorder")
 """What ``--services`` chooses by kind (``behaviours`` also works); a row name chooses itself."""
 
 
@@ -243,6 +244,30 @@ def add_stack_args(parser: argparse.ArgumentParser) -> None:
         help="r0's start pose, m, m, rad (default: the map's RobotHome)",
     )
     parser.add_argument("--no-mapper", action="store_true")
+    parser.add_argument(
+        "--record",
+        nargs="?",
+        const="",
+        default=None,
+        metavar="FILE.mcap",
+        help="record every message of the stack to this MCAP file (brooks record; default "
+        "recording.mcap in the log or output folder)",
+    )
+
+
+def record_path(value: str | None, folder: str | Path, parser) -> str:
+    """The recorder row's output for ``--record``: "" (no recorder) without the flag, else
+    the given file or ``FOLDER/recording.mcap`` (the log or output folder, made here), as an
+    absolute path, since the row may start elsewhere. A file the recorder could not write
+    exits 2 now rather than at every restart of the row."""
+    if value is None:
+        return ""
+    if not value:
+        Path(folder).mkdir(parents=True, exist_ok=True)
+    try:
+        return str(check_output(value or str(Path(folder) / "recording.mcap")))
+    except ValueError as exc:
+        parser.error(str(exc).replace("-o ", "--record ", 1))
 
 
 def options_from_args(args, parser, base: StackOptions | None = None, **extra) -> StackOptions:
@@ -340,6 +365,13 @@ def cli(argv: list[str]) -> int:
         metavar="PEM",
         help="trust this CA for a tls/ --connect endpoint (scripts/make-tls.sh makes one)",
     )
+    parser.add_argument(
+        "--foxglove",
+        type=PORT,
+        default=0,
+        metavar="PORT",
+        help="also run the Foxglove bridge (brooks foxglove) with its WebSocket on this port",
+    )
     args = parser.parse_args(argv)
     try:
         check_namespace(args.namespace)
@@ -351,6 +383,8 @@ def cli(argv: list[str]) -> int:
         viewer=not args.no_viewer,
         viewer_port=args.viewer_port,
         viewer_host=args.viewer_host,
+        foxglove=args.foxglove,
+        record=record_path(args.record, args.log_dir, parser),
     )
     services = tuple(w for w in (args.services or "").split(",") if w)
     try:

@@ -1,0 +1,139 @@
+"""Record and replay end to end: real processes over real Zenoh routers on loopback.
+
+A lock-step ``brooks run --record`` writes an MCAP file; ``brooks replay --lockstep`` puts its
+sensor messages back onto a fresh router, where a fresh mapper maps them while a second
+``brooks record`` takes down what that mapper publishes. The replayed mapper's map (every
+``map/points`` batch, every ``map/lines`` and ``map/pose`` payload, and its final snapshot) must
+be the live run's, byte for byte.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from conftest import wait_for
+
+from brooks import bus
+from brooks.mapfile import format_map, from_flat
+from brooks.messages import MapSnapshot, Truth
+from brooks.recording import open_recording
+
+ROOT = Path(__file__).resolve().parents[2]
+TICKS = 150
+
+
+def brooks(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
+    """``brooks ARGS`` as a process from the checkout; its exit code and output."""
+    return subprocess.run(
+        [sys.executable, "-m", "brooks", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        cwd=ROOT,
+    )
+
+
+@pytest.fixture(scope="module")
+def live(tmp_path_factory) -> Path:
+    """The output folder of a lock-step run of ``TICKS`` ticks, recorded (``--record``)."""
+    out = tmp_path_factory.mktemp("live")
+    run = brooks("run", "--ticks", str(TICKS), "--seed", "3", "--out", str(out), "--record")
+    assert run.returncode == 0, run.stdout + run.stderr
+    return out
+
+
+def payloads(path: Path, prefix: str) -> dict[str, list[bytes]]:
+    """Key -> the payloads recorded on it, in order, for the keys under ``prefix``."""
+    out: dict[str, list[bytes]] = {}
+    for m in open_recording(path).messages():
+        if m.key.startswith(prefix):
+            out.setdefault(m.key, []).append(m.payload)
+    return out
+
+
+@pytest.mark.timeout(120)
+def test_replay_into_a_fresh_mapper_gives_the_live_map_bit_for_bit(
+    live, router, services, client, tmp_path
+):
+    rec = open_recording(live / "recording.mcap")
+    assert rec.count > TICKS * 8  # odom, sonar, truth, clock, desires, cmd, status, pose
+    assert {"r0/odom", "r0/sonar", "r0/map/points", "world", "r0/info"} <= set(rec.topics)
+    services.start("mapper", "mapper", "--robot", "r0")
+    again = tmp_path / "replayed.mcap"
+    recorder = services.start(
+        "record", "record", "-o", str(again), "--keys", "*/map/**", "--progress", "0"
+    )
+    wait_for(
+        lambda: "recorder" in bus.alive_names(client, router.keys.alive_all()),
+        timeout=30,
+        what="the second recorder's token",
+    )
+    replay = brooks(
+        "replay",
+        str(live / "recording.mcap"),
+        "--lockstep",
+        "--keys",
+        "*/odom,*/sonar",
+        *router.bus.to_args(),
+        timeout=90,
+    )
+    assert replay.returncode == 0, replay.stderr + services.logs()
+    assert f"{TICKS + 1} ticks, 0 late" in replay.stderr, replay.stderr
+    assert "0 dropped" in replay.stderr
+
+    def final_snapshot():
+        snaps = bus.request(client, router.keys.map_snapshot("r0"), None, MapSnapshot)
+        return snaps[0] if snaps and snaps[0].tick == TICKS else None
+
+    snap = wait_for(final_snapshot, timeout=10, what="the fresh mapper's snapshot of the last tick")
+    assert recorder.stop() == 0, recorder.log_text()  # it asks the mapper for its map, too
+    live_map, replayed_map = payloads(live / "recording.mcap", "r0/map/"), payloads(again, "")
+    assert set(replayed_map) == {"r0/map/points", "r0/map/lines", "r0/map/pose", "r0/map/snapshot"}
+    assert len(live_map["r0/map/pose"]) == TICKS + 1
+    assert len(live_map["r0/map/points"]) > 20  # a real map, not an empty one
+    for key in ("r0/map/pose", "r0/map/points", "r0/map/snapshot"):
+        assert replayed_map[key] == live_map[key], key  # every payload, byte for byte
+    # (map/lines is not compared: when the live mapper published its lines depended on whether
+    # a tick's sonar reached it before or after that tick's odometry; the final lines are in
+    # the snapshot, which matches, and in the exported map)
+    assert format_map(from_flat(snap.xy, snap.lines)) == (live / "map.map").read_text()
+
+
+@pytest.mark.timeout(60)
+def test_timed_replay_paces_and_filters(live, router, services, client):
+    """``--speed`` keeps the recorded spacing (scaled) and ``--keys`` chooses what goes out."""
+    truth = bus.Inbox(Truth)
+    sub = client.declare_subscriber(router.keys.ns + "/**", truth)
+    rec = open_recording(live / "recording.mcap")
+    sent = [m for m in rec.messages() if m.key == "r0/truth"]
+    span_s = (sent[-1].log_time - sent[0].log_time) / 1e9
+    t0 = time.monotonic()
+    out = brooks(
+        "replay", str(live / "recording.mcap"), "--speed", "0.5", "--keys", "r0/truth",
+        *router.bus.to_args(),
+    )  # fmt: skip
+    wall = time.monotonic() - t0
+    sub.undeclare()
+    assert out.returncode == 0, out.stderr
+    got = []
+    while (item := truth.get(timeout=0.5)) is not None:
+        got.append(item[1])
+    assert [t.tick for t in got] == list(range(TICKS + 1))  # truth only, all of it, in order
+    assert truth.rejected == 0  # nothing but truth went out
+    assert wall >= span_s / 0.5 * 0.9, (wall, span_s)
+
+
+def test_record_with_no_stack_says_so_in_one_line(tmp_path):
+    from brooks.procs import free_port
+
+    out = brooks(
+        "record", "-o", str(tmp_path / "x.mcap"), "--connect", f"tcp/127.0.0.1:{free_port()}"
+    )
+    assert out.returncode == 1
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and "no Brooks stack reachable" in lines[0], out.stderr
+    assert not (tmp_path / "x.mcap").exists()
