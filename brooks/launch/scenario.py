@@ -12,6 +12,7 @@
     vel = 0.2
     [expect]                       # metric = "OP VALUE"; dotted names reach into tables
     min_clearance_m = ">= 0.10"
+    centre_orbit_deg = ">= 20 and < 90"   # a range: both must hold
     "behaviour_share.avoid" = "> 0"
     avoid_first_state = "== TURN_LEFT"
     [[events]]                     # at run step `tick`: kill, start, restart, swap, reset, ...
@@ -157,7 +158,7 @@ def load_scenario(path: str | Path) -> Scenario:
         opts["params"] = {b: {k: str(v) for k, v in kv.items()} for b, kv in data["params"].items()}
     expect = {str(k): str(v) for k, v in data.get("expect", {}).items()}
     for k, v in expect.items():
-        parse_check(v, f"{path}: expect.{k}")
+        parse_checks(v, f"{path}: expect.{k}")
     ticks = int(data.get("ticks", 600))
     events = parse_events(data.get("events", []), f"{path}: events")
     check_event_ticks(events, ticks, f"{path}: events")
@@ -236,11 +237,21 @@ def _safe_name(value) -> bool:
 
 
 def parse_check(text: str, where: str = "check"):
-    """An ``[expect]`` value ``"OP VALUE"`` -> (OP, VALUE text); ScenarioError otherwise."""
-    parts = text.split(None, 1)
-    if len(parts) != 2 or parts[0] not in OPS:
-        raise ScenarioError(f"{where}: expected 'OP VALUE' with OP in {' '.join(OPS)}")
-    return parts[0], parts[1]
+    """An ``[expect]`` value ``"OP VALUE"`` -> (OP, VALUE text); ScenarioError otherwise. A
+    range ``"OP VALUE and OP VALUE"`` is checked part by part (``parse_checks``)."""
+    parts = parse_checks(text, where)
+    return parts[0]
+
+
+def parse_checks(text: str, where: str = "check") -> list[tuple[str, str]]:
+    """``"OP VALUE [and OP VALUE ...]"`` -> [(OP, VALUE text), ...]; ScenarioError otherwise."""
+    out = []
+    for part in text.split(" and "):
+        bits = part.split(None, 1)
+        if len(bits) != 2 or bits[0] not in OPS:
+            raise ScenarioError(f"{where}: expected 'OP VALUE' with OP in {' '.join(OPS)}")
+        out.append((bits[0], bits[1].strip()))
+    return out
 
 
 def lookup(metrics: dict, dotted: str):
@@ -253,16 +264,22 @@ def lookup(metrics: dict, dotted: str):
     return value
 
 
+def holds(op: str, want: str, actual) -> bool:
+    """``actual OP want``: numerically when ``want`` is a number, else as text; False for an
+    absent (None) metric."""
+    if actual is None:
+        return False
+    try:
+        return bool(OPS[op](float(actual), float(want)))
+    except (TypeError, ValueError):
+        return bool(OPS[op](str(actual), want))
+
+
 def evaluate(metrics: dict, expect: dict[str, str]) -> list[dict]:
-    """One row per check: metric, want, actual, ok."""
+    """One row per check: metric, want, actual, ok (a range holds when every part does)."""
     rows = []
     for name, text in expect.items():
-        op, want = parse_check(text)
         actual = lookup(metrics, name)
-        try:
-            target = float(want)
-            ok = actual is not None and OPS[op](float(actual), target)
-        except (TypeError, ValueError):
-            ok = actual is not None and OPS[op](str(actual), want)
-        rows.append({"metric": name, "want": text, "actual": actual, "ok": bool(ok)})
+        ok = all(holds(op, want, actual) for op, want in parse_checks(text))
+        rows.append({"metric": name, "want": text, "actual": actual, "ok": ok})
     return rows

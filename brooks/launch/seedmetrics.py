@@ -8,15 +8,21 @@ Distances in m, angles in degrees (CCW positive), as the rest of metrics.json.
 
 - **avoid turns**: a *spell* of avoid is a run of consecutive ticks it won; its turn is the
   true heading change from the spell's first tick to the tick after its last.
-  ``avoid_first_turn_deg`` (signed) and ``avoid_max_turn_deg`` (largest magnitude).
+  ``avoid_first_turn_deg``, ``avoid_second_turn_deg`` (signed) and ``avoid_max_turn_deg``
+  (largest magnitude); with a centre, ``avoid_centre_dist_min_m``: the nearest to the centre
+  any spell began (m; beyond the path's distance along the sides means: only at corners).
 - **follow weave**: on the ticks follow won in state FOLLOW, in spells of consecutive ticks, the
   distance error e = true clearance - set point is taken against path length; its slow part (a
   moving average over ``WEAVE_WINDOW_M`` of path) is removed, and the rest r is the weave.
   ``follow_weave_amp_m`` = sqrt(2) x RMS(r) (a sine's amplitude from its RMS) and
   ``follow_weave_wavelength_m`` = scored path / upward zero crossings of r.
+- **follow side**: ``follow_far_share``, the share of those FOLLOW ticks farther from the edge
+  than the set point, and ``follow_error_signed_mean_m`` (+ too far), for the report's "past its
+  set point at all times".
 - **centre**: with a scenario ``centre = {x, y, r}`` (the shape's middle, m),
-  ``centre_orbit_deg`` is the signed angle the path sweeps round it (about 360 per lap; a path
-  that leaves the shape stops adding), ``centre_inside_share`` the share of ticks within ``r``
+  ``centre_orbit_deg`` is the signed angle the path sweeps round it while within ``r`` (about
+  360 per lap; steps out of ``r`` add nothing, so a path that leaves the shape and goes round
+  the enclosure does not count), ``centre_inside_share`` the share of ticks within ``r``
   of it, ``centre_dist_max_m`` the farthest the path went from it.
 - **wander** (when a behaviour ``wander`` runs): its legs (runs of state FORWARD) and turns
   (runs of TURN_LEFT / TURN_RIGHT) from the status, measured by odometry as wander measures
@@ -60,8 +66,9 @@ def seed_metrics(
     truth = sorted((t for t in truth if t.robot == r0), key=lambda t: t.tick)
     odom = sorted((o for o in odom if o.robot == r0), key=lambda o: o.tick)
     status = sorted((s for s in status if s.robot == r0), key=lambda s: s.tick)
-    out = avoid_turns(truth, status)
+    out = avoid_turns(truth, status, centre)
     out.update(follow_weave(truth, status, set_point))
+    out.update(follow_side(truth, status, set_point))
     if centre is not None:
         out.update(centre_metrics(truth, centre))
     if "wander" in behaviours:
@@ -83,18 +90,51 @@ def spells(ticks: list[int]) -> list[list[int]]:
     return out
 
 
-def avoid_turns(truth, status) -> dict:
-    """``avoid_first_turn_deg``, ``avoid_max_turn_deg`` (None when avoid never won)."""
-    theta = {t.tick: t.theta for t in truth}
-    turns = []
+def avoid_turns(truth, status, centre: tuple[float, float, float] | None = None) -> dict:
+    """``avoid_first_turn_deg``, ``avoid_second_turn_deg``, ``avoid_max_turn_deg`` (None when
+    avoid did not win that many spells) and, with ``centre``, ``avoid_centre_dist_min_m``."""
+    by_tick = {t.tick: t for t in truth}
+    turns, starts = [], []
     for run in spells([s.tick for s in status if s.winner == "avoid"]):
-        end = run[-1] + 1 if run[-1] + 1 in theta else run[-1]
-        path = [theta[k] for k in range(run[0], end + 1) if k in theta]
+        end = run[-1] + 1 if run[-1] + 1 in by_tick else run[-1]
+        path = [by_tick[k].theta for k in range(run[0], end + 1) if k in by_tick]
         if len(path) >= 2:
             turns.append(float(np.degrees(np.unwrap(path)[-1] - path[0])))
-    return {
+            starts.append(by_tick[run[0]])
+    out = {
         "avoid_first_turn_deg": round(turns[0], 3) if turns else None,
+        "avoid_second_turn_deg": round(turns[1], 3) if len(turns) > 1 else None,
         "avoid_max_turn_deg": round(max(turns, key=abs), 3) if turns else None,
+    }
+    if centre is not None:
+        cx, cy, _ = centre
+        near = min((math.hypot(t.x - cx, t.y - cy) for t in starts), default=None)
+        out["avoid_centre_dist_min_m"] = round(near, 6) if near is not None else None
+    return out
+
+
+def following_ticks(truth, status) -> list[int]:
+    """Ticks follow won in state FOLLOW (with a true pose), sorted."""
+    by_tick = {t.tick for t in truth}
+    return sorted(
+        s.tick
+        for s in status
+        if s.winner == "follow"
+        and any(b.name == "follow" and b.state == "FOLLOW" for b in s.behaviours)
+        and s.tick in by_tick
+    )
+
+
+def follow_side(truth, status, set_point: float = 0.5) -> dict:
+    """``follow_far_share`` and ``follow_error_signed_mean_m`` over the FOLLOW ticks (None
+    when there are none)."""
+    clearance = {t.tick: t.clearance for t in truth}
+    e = np.array([clearance[k] - set_point for k in following_ticks(truth, status)])
+    if not e.size:
+        return {"follow_far_share": None, "follow_error_signed_mean_m": None}
+    return {
+        "follow_far_share": round(float(np.mean(e > 0)), 6),
+        "follow_error_signed_mean_m": round(float(np.mean(e)), 6),
     }
 
 
@@ -102,13 +142,7 @@ def follow_weave(truth, status, set_point: float = 0.5, window_m: float = WEAVE_
     """``follow_weave_amp_m``, ``follow_weave_wavelength_m``, ``follow_weave_path_m`` (the path
     scored); None when no follow spell is longer than the window."""
     by_tick = {t.tick: t for t in truth}
-    following = [
-        s.tick
-        for s in status
-        if s.winner == "follow"
-        and any(b.name == "follow" and b.state == "FOLLOW" for b in s.behaviours)
-        and s.tick in by_tick
-    ]
+    following = following_ticks(truth, status)
     residual, path, crossings = [], 0.0, 0
     for run in spells(following):
         xy = np.array([(by_tick[k].x, by_tick[k].y) for k in run])
@@ -147,9 +181,10 @@ def centre_metrics(truth, centre: tuple[float, float, float]) -> dict:
     cx, cy, r = centre
     xy = np.array([(t.x - cx, t.y - cy) for t in truth])
     dist = np.hypot(xy[:, 0], xy[:, 1])
-    angle = np.unwrap(np.arctan2(xy[:, 1], xy[:, 0]))
+    step = np.diff(np.unwrap(np.arctan2(xy[:, 1], xy[:, 0])))
+    inside = (dist[:-1] <= r) & (dist[1:] <= r)
     return {
-        "centre_orbit_deg": round(float(np.degrees(angle[-1] - angle[0])), 3),
+        "centre_orbit_deg": round(float(np.degrees(np.sum(step[inside]))), 3),
         "centre_inside_share": round(float(np.mean(dist <= r)), 6),
         "centre_dist_max_m": round(float(dist.max()), 6),
     }

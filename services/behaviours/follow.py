@@ -22,6 +22,9 @@ transducers; without them the octagon is lost from the outside. ``smooth`` avera
 distance over that many ticks (1: raw, the report's) for noisy sonar. The followed side sticks
 while it still has an edge in range; the PID memory is cleared when following starts or the
 side changes. See docs/behaviours.md for figures.
+
+``TUNED`` is the tuned variant: the report's gains with the distance averaged over 5 ticks
+(``[params.follow] smooth = 5`` in a scenario). On the cone sonar it weaves a third as much.
 """
 
 from __future__ import annotations
@@ -33,6 +36,12 @@ import numpy as np
 
 from brooks import edges
 from brooks.behaviour import Behaviour, Observation, Wish
+
+TUNED = {"smooth": 5}
+"""The tuned follow's parameters (the gains stay the report's): the cone sonar's ~0.01 m range
+noise, differenced by Kd, is what weaves the path; a 5-tick average (0.5 s) takes most of it out.
+In-process, seed 1, octagon outside, cone sonar: weave 0.084 -> 0.027 m, least clearance 0.245
+-> 0.470 m (docs/behaviours.md, scenarios/follow_octagon_cone*.toml)."""
 
 
 class Follow(Behaviour):
