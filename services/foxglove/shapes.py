@@ -176,9 +176,14 @@ def body_update(t: float, robot: str, radius: float) -> SceneUpdate:
 
 def arrow(x: float, y: float, heading: float, length: float, z: float, color: Color):
     """An arrow from (x, y, z) along ``heading`` rad, ``length`` m long in all (head included)."""
+    return arrow_at(pose(x, y, heading, z), length, color)
+
+
+def arrow_at(where: Pose, length: float, color: Color) -> ArrowPrimitive:
+    """An arrow at pose ``where``, ``length`` m long in all (head included)."""
     head = min(0.06, 0.5 * length)
     return ArrowPrimitive(
-        pose=pose(x, y, heading, z),
+        pose=where,
         shaft_length=max(length - head, 0.0),
         shaft_diameter=0.01,
         head_length=head,
@@ -187,13 +192,18 @@ def arrow(x: float, y: float, heading: float, length: float, z: float, color: Co
     )
 
 
-def sonar_update(t: float, robot: str, ranges, max_range: float, sx, sy, sh) -> SceneUpdate:
-    """One arrow per transducer in the robot's base_link: from the transducer's face (``sx``,
-    ``sy`` m, facing ``sh`` rad, the RobotInfo poses) out to its range; red for an echo, faint
-    grey at ``max_range`` for none."""
+def sonar_poses(sx, sy, sh) -> list[Pose]:
+    """Each transducer's face (``sx``, ``sy`` m, facing ``sh`` rad, the RobotInfo poses) in the
+    robot's base_link, at the sonar layer's height: made once per robot, not per sweep."""
+    return [pose(x, y, h, SONAR_Z) for x, y, h in zip(sx, sy, sh, strict=False)]
+
+
+def sonar_update(t: float, robot: str, ranges, max_range: float, poses: list[Pose]) -> SceneUpdate:
+    """One arrow per transducer in the robot's base_link, from its face (``poses``, from
+    ``sonar_poses``) out to its range, m; red for an echo, faint grey at ``max_range`` for none."""
     arrows = [
-        arrow(x, y, h, r, SONAR_Z, QUIET_COLOR if r >= max_range else ECHO_COLOR)
-        for r, x, y, h in zip(ranges, sx, sy, sh, strict=False)
+        arrow_at(p, r, QUIET_COLOR if r >= max_range else ECHO_COLOR)
+        for r, p in zip(ranges, poses, strict=False)
     ]
     entity = SceneEntity(
         timestamp=stamp(t), frame_id=base_link(robot), id=f"{robot}/sonar", arrows=arrows

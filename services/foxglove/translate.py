@@ -178,9 +178,23 @@ def topics_of(msg) -> dict[str, str]:
     return {}
 
 
-def plain(msg) -> dict:
-    """A Brooks message as a JSON-ready dict of its fields (nested ones too)."""
-    return dataclasses.asdict(msg)
+_FIELDS: dict[type, tuple[str, ...]] = {}
+_SCALARS = (str, float, int, bool, type(None))
+
+
+def plain(msg):
+    """A Brooks message as a JSON-ready dict of its fields, nested ones and lists too
+    (``dataclasses.asdict`` deep-copies every value: it was 60 % of the bridge's time)."""
+    if type(msg) in _SCALARS:
+        return msg
+    names = _FIELDS.get(type(msg))
+    if names is None:
+        if isinstance(msg, list):
+            return [plain(v) for v in msg]
+        if not dataclasses.is_dataclass(msg):
+            return msg
+        names = _FIELDS[type(msg)] = tuple(f.name for f in dataclasses.fields(msg))
+    return {n: plain(getattr(msg, n)) for n in names}
 
 
 class Translator:
@@ -199,6 +213,7 @@ class Translator:
         self.dt = 0.1  # s, the control period (WorldInfo's, once known)
         self.world: m.WorldInfo | None = None
         self.infos: dict[str, m.RobotInfo] = {}
+        self.sonar_poses: dict[str, list] = {}  # robot -> its transducers' poses
         self.clouds: dict[str, Cloud] = {}
         self.gates: dict[str, TickGate] = {}
         self.counts: Counter = Counter()
@@ -228,6 +243,9 @@ class Translator:
 
     def _on_RobotInfo(self, msg: m.RobotInfo) -> list[Out]:
         self.infos[msg.robot] = msg
+        self.sonar_poses[msg.robot] = shapes.sonar_poses(
+            msg.sonar_x, msg.sonar_y, msg.sonar_heading
+        )
         body = shapes.body_update(self.now, msg.robot, msg.radius)
         return [Out(f"/{msg.robot}/body", body, shapes.nanos(self.now))]
 
@@ -251,19 +269,11 @@ class Translator:
         return [Out("/tf", tf, ns), Out(f"/{r}/map/pose", pif, ns)]
 
     def _on_Sonar(self, msg: m.Sonar) -> list[Out]:
-        info = self.infos.get(msg.robot)
-        if info is None:
+        poses = self.sonar_poses.get(msg.robot)
+        if poses is None:
             self.counts["sonar_no_info"] += 1
             return []
-        scene = shapes.sonar_update(
-            msg.t,
-            msg.robot,
-            msg.ranges,
-            msg.max_range,
-            info.sonar_x,
-            info.sonar_y,
-            info.sonar_heading,
-        )
+        scene = shapes.sonar_update(msg.t, msg.robot, msg.ranges, msg.max_range, poses)
         return [Out(f"/{msg.robot}/sonar", scene, shapes.nanos(msg.t))]
 
     def _on_ArbiterStatus(self, msg: m.ArbiterStatus) -> list[Out]:
