@@ -3,10 +3,12 @@
 It embeds its own router on a free port with a private namespace, supervises the services like
 ``brooks up``, resumes a lock-step run once everything is live, records ground truth, odometry and
 arbiter status for run steps 0..N (recorder.py), fires the scenario's events (events.py), pauses
-the simulator, fetches the final map, and writes ``OUT/metrics.json``, ``OUT/trace.csv`` (tick,
-robot, x, y, theta of ground truth) and the logs. The run is honest: a restart, a stalled or silent
-service, a tick with no command, a missing required behaviour or a late one that the scenario did
-not ask for fails it (exit 1) with one line each: the service, what happened, the first tick.
+the simulator, fetches the final map, and writes ``OUT/metrics.json``, ``OUT/trace.csv`` (per tick
+and robot: true and odometry pose, the winner, each behaviour's state, the command), ``OUT/run.png``
+(brooks/runplot.py) and the logs, and prints a short summary. The run is honest: a restart, a
+stalled or silent service, a tick with no command, a missing required behaviour or a late one that
+the scenario did not ask for fails it (exit 1) with one line each: the service, what happened, the
+first tick.
 """
 
 from __future__ import annotations
@@ -25,9 +27,15 @@ from brooks import bus, node
 from brooks.behaviour import parse_value
 from brooks.edges import SET_POINT
 from brooks.launch.events import SETTLE_TICKS, EventDriver, Fired, excuses
-from brooks.launch.metrics import late_rows, run_metrics, status_faults
+from brooks.launch.metrics import (
+    late_rows,
+    run_metrics,
+    settle_faults,
+    status_faults,
+    summary_lines,
+)
 from brooks.launch.ready import resume_when_ready, sim_control, wait_ready
-from brooks.launch.recorder import Recorder
+from brooks.launch.recorder import Recorder, trace_rows, write_trace
 from brooks.launch.scenario import (
     Scenario,
     ScenarioError,
@@ -40,10 +48,11 @@ from brooks.launch.supervisor import Supervisor
 from brooks.launch.table import StackOptions, build_table, robot_ids
 from brooks.launch.tablewatch import TableWatch
 from brooks.launch.up import add_stack_args, options_from_args, record_path
-from brooks.mapfile import from_flat, save_map
+from brooks.mapfile import MapData, from_flat, save_map
 from brooks.mapmetrics import map_metrics
-from brooks.messages import MapSnapshot, Truth, WorldInfo
+from brooks.messages import MapSnapshot, WorldInfo
 from brooks.procs import free_port
+from brooks.runplot import draw_run
 
 log = logging.getLogger("brooks.run")
 MAX_FAULT_LINES = 20
@@ -113,22 +122,28 @@ def experiment(
         sim_control(session, keys, "pause")
         world = bus.request(session, keys.world(), None, WorldInfo)
         dt = world[0].dt if world else 0.1
-        deadline = 1.0 if lockstep else dt / 2
-        rec.settle(deadline + 1.0)  # the last tick's status leaves after its truth
+        missing = rec.settle()  # the last ticks' status leaves the arbiter after their truth
         watch.stop()
         watch.poll()
         if not rec.truth:
             return
         rec.finish()
-        report(result, scenario, rec, watch, driver, wall, dt)
+        report(result, scenario, rec, watch, driver, wall, dt, missing)
         metrics = result["metrics"]
+        data = None
         if opts.mapper and world and rec.segments:
             seg = rec.segments[-1]
             last = seg.first + min(rec.step, scenario.ticks) - seg.base
-            metrics.update(score_final_map(session, keys, world[0], robots, out, last, seg.epoch))
+            scored, data = score_final_map(session, keys, world[0], robots, out, last, seg.epoch)
+            metrics.update(scored)
         if scenario.expect:
             metrics["checks"] = evaluate(metrics, scenario.expect)
-        write_outputs(out, metrics, sorted(rec.truth.values(), key=lambda t: (t.tick, t.robot)))
+        write_outputs(out, metrics, rec)
+        walls = world[0].walls if world else []
+        title = scenario.description or f"{opts.map}, seed {opts.seed}"
+        draw_run(
+            out / "run.png", walls, trace_rows(rec)[1], data, f"{title} ({scenario.ticks} ticks)"
+        )
     except Exception as exc:  # report, then let the supervisor shut everything down
         log.exception("run failed")
         result["error"] = str(exc)
@@ -141,8 +156,11 @@ def experiment(
         sup.stop.set()
 
 
-def report(result: dict, scenario: Scenario, rec, watch, driver, wall: float, dt: float) -> None:
-    """The metrics, and every fault and failed event as one line each, into ``result``."""
+def report(
+    result: dict, scenario: Scenario, rec, watch, driver, wall: float, dt: float, missing=()
+) -> None:
+    """The metrics, and every fault and failed event as one line each, into ``result``;
+    ``missing``: the (robot, step) whose status never came (``Recorder.settle``)."""
     opts, ticks = scenario.options, scenario.ticks
     status = list(rec.status.values())
     truth = sorted(rec.truth.values(), key=lambda t: (t.tick, t.robot))
@@ -154,6 +172,7 @@ def report(result: dict, scenario: Scenario, rec, watch, driver, wall: float, dt
     m["resets_seen"] = max(len(rec.segments) - 1, 0)
     m["service_restarts"] = watch.restarts_seen()
     faults = watch.lines() + status_faults(status, rec.robots, ticks, excuses(driver.fired, ticks))
+    faults += settle_faults(list(missing), min(rec.step, ticks), rec.settle_s)
     m["faults"] = [{"tick": k, "service": s, "what": w} for k, s, w in sorted(faults)]
     m["events"] = [dict(f.row(), **window_counts(rec, f)) for f in driver.fired]
     lines = [f"fault at tick {k}: {s} {w}" for k, s, w in sorted(faults)]
@@ -204,25 +223,23 @@ def final_snapshot(
 
 def score_final_map(
     session, keys, world: WorldInfo, robots: list[str], out: Path, last_tick: int, epoch: int = 0
-) -> dict:
+) -> tuple[dict, MapData | None]:
     """Fetch the first robot's final map from its mapper, write it to ``OUT/map.map`` and score
-    it against the world's true walls (``brooks.mapmetrics.map_metrics``)."""
+    it against the world's true walls (``brooks.mapmetrics.map_metrics``); (scores, the map)."""
     snap = final_snapshot(session, keys, robots[0], last_tick, epoch)
     if snap is None:
-        return {"map_points": 0}
+        return {"map_points": 0}, None
     walls = [tuple(world.walls[i : i + 4]) for i in range(0, len(world.walls), 4)]
-    save_map(from_flat(snap.xy, snap.lines), out / "map.map")
-    return map_metrics(snap.xy, snap.lines, walls)
+    data = from_flat(snap.xy, snap.lines)
+    save_map(data, out / "map.map")
+    return map_metrics(snap.xy, snap.lines, walls), data
 
 
-def write_outputs(out: Path, metrics: dict, truth: list[Truth]) -> None:
-    """``OUT/metrics.json`` and ``OUT/trace.csv`` (ground truth, floats in full precision)."""
+def write_outputs(out: Path, metrics: dict, rec: Recorder) -> None:
+    """``OUT/metrics.json`` and ``OUT/trace.csv`` (``recorder.trace_rows``, full precision)."""
     out.mkdir(parents=True, exist_ok=True)
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2, sort_keys=True) + "\n")
-    with open(out / "trace.csv", "w") as f:
-        f.write("tick,robot,x,y,theta\n")
-        for t in truth:
-            f.write(f"{t.tick},{t.robot},{t.x!r},{t.y!r},{t.theta!r}\n")
+    write_trace(out / "trace.csv", *trace_rows(rec))
 
 
 def main(scenario: Scenario, out: str | Path, stop: threading.Event | None = None) -> int:
@@ -254,6 +271,7 @@ def main(scenario: Scenario, out: str | Path, stop: threading.Event | None = Non
     if metrics:
         quiet = ("checks", "events", "faults")
         print(json.dumps({k: v for k, v in metrics.items() if k not in quiet}, sort_keys=True))
+        print("\n".join(summary_lines(metrics)))
     failed = [c for c in metrics.get("checks", []) if not c["ok"]]
     for c in metrics.get("checks", []):
         print(f"{'ok  ' if c['ok'] else 'FAIL'} {c['metric']} {c['want']} (got {c['actual']})")

@@ -7,6 +7,7 @@ notices: exit status 1, one line naming the service and the tick, the counters i
 
 from __future__ import annotations
 
+import csv
 import json
 import re
 import subprocess
@@ -14,7 +15,9 @@ import sys
 from pathlib import Path
 
 import pytest
+from PIL import Image
 
+from brooks.launch.recorder import TRACE_COLUMNS
 from tests.conftest import corpus_map
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -56,7 +59,17 @@ def test_same_seed_same_trace(tmp_path):
     assert metrics["ticks"] == 300 and metrics["sim_time_s"] == pytest.approx(30.0)
     trace_a = (tmp_path / "a" / "trace.csv").read_text()
     assert trace_a.count("\n") == 302  # header + ticks 0..300
-    assert trace_a == (tmp_path / "b" / "trace.csv").read_text()
+    assert trace_a == (tmp_path / "b" / "trace.csv").read_text()  # poses, winners, commands
+    rows = list(csv.DictReader(trace_a.splitlines()))
+    assert list(rows[0])[:15] == list(TRACE_COLUMNS)
+    assert {"avoid.state", "follow.answered", "wander.state"} <= set(rows[0])
+    # every tick's odometry and status is in, the last ones too (they were in transit once)
+    assert all(r["odom_x"] and r["cmd_v"] and r["follow.answered"] == "1" for r in rows), rows[-1]
+    assert {r["winner"] for r in rows} <= {"avoid", "follow", "wander", ""}
+    for log in (log_a, log_b):  # the summary, after the JSON line
+        assert "run: 300 ticks (30.0 s simulated" in log and "least clearance" in log, log
+    with Image.open(tmp_path / "a" / "run.png") as png:  # the run's figure
+        assert png.format == "PNG" and png.size[0] > 1000
     assert metrics["distance_m"] > 0.5  # the robot did drive
     # the whole result repeats, the map included (the run ends on exactly tick 300)
     assert metrics["map_points"] > 100
@@ -152,3 +165,8 @@ def test_arbiter_stalled_mid_run_fails_and_counts_uncommanded_ticks(tmp_path):
     lines = fault_lines(log)
     assert any(text.startswith("arbiter ") for _, text in lines), log
     assert all(k >= 1000 for k, _ in lines), lines
+    # the recorder waited for the stopped arbiter's last statuses, bounded, and says so
+    assert any(
+        re.match(r"recorder got no arbiter status of ticks \d+-2000 of r0 in \d", text)
+        for _, text in lines
+    ), lines
