@@ -327,6 +327,8 @@ def main(
                 where = sinks.url or "no WebSocket server"
                 also = f", writing {options.mcap}" if options.mcap else ""
                 print(f"brooks foxglove: {where}{also}", flush=True)
+                if sinks.app_url:
+                    print(f"brooks foxglove: open it in Foxglove: {sinks.app_url}", flush=True)
                 asker = threading.Thread(target=fox.ask_loop, args=(stop,), daemon=True)
                 asker.start()
                 bridge.run(stop)

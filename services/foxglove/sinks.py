@@ -90,6 +90,11 @@ class Sinks:
         """Where Foxglove connects: ``ws://host:port``."""
         return None if self.server is None else f"ws://{self.host}:{self.port}"
 
+    @property
+    def app_url(self) -> str | None:
+        """The Foxglove web app's address that opens this server as its data source."""
+        return None if self.server is None else self.server.app_url()
+
     def _channel(self, context: foxglove.Context, topic: str, kind: str):
         """The topic's channel in ``context`` (``kind``: a Foxglove message class name, or a
         JSON schema's name in ``JSON_SCHEMAS``), made on first use."""

@@ -75,6 +75,7 @@ def test_a_latched_topic_is_resent_to_the_websocket_only(tmp_path):
     sinks = Sinks(port=0, mcap=path)
     try:
         assert sinks.port > 0 and sinks.url == f"ws://127.0.0.1:{sinks.port}"
+        assert sinks.app_url.endswith(f"ds.url=ws%3A%2F%2F127.0.0.1%3A{sinks.port}")
         bridge_into(sinks, [WORLD, truth_at(1)])
         assert sinks.resend() == 0  # nobody subscribed
         with sinks.lock:
