@@ -1,9 +1,11 @@
 """The figure of a run, in the seed report's style: a plan of the world with the robot's path.
 
 ``draw_run`` writes a PNG (matplotlib, off-screen): the true walls in black, the learned map's
-points (small purple dots) and lines (red), each robot's true path coloured by the behaviour
-that won each tick (the legend gives each one's share of the ticks drawn), its start (green
-circle) and end (black square), and the point of least clearance (a red cross, labelled in m).
+points (small light purple dots) and lines (dark purple), each robot's true path coloured by the
+behaviour that won each tick (ticks won by other than its most frequent winner also get a dot,
+so a turn on the spot shows; the legend gives each one's share of the ticks drawn), its start
+(green circle) and end (black square), and the point of least clearance (a red cross, labelled in
+m).
 Axes are in m, +y up, equal scale. ``brooks run`` draws ``OUT/run.png`` with it, and
 ``brooks map render A.map --over TRUE.map --trace trace.csv`` the same figure from files
 (``read_trace`` reads the trace a run wrote; docs/scenarios.md gives its columns).
@@ -33,10 +35,10 @@ COLOURS = {
     "": "#7f7f7f",
 }
 """Path colour per winning behaviour; "" is a tick nobody won (or with no status)."""
-OTHERS = ("#9467bd", "#e377c2", "#bcbd22", "#17becf", "#aec7e8", "#ffbb78")
+OTHERS = ("#17becf", "#bcbd22", "#e377c2", "#393b79", "#ad494a", "#637939")
 """Colours of behaviours not in ``COLOURS``, in order of first appearance."""
-WALL, POINT, LINE = "black", "#9467bd", "#e41a1c"
-"""True walls, map points, map lines."""
+WALL, POINT, LINE = "black", "#c2a5cf", "#6a3d9a"
+"""True walls, map points (light purple), map lines (dark purple): no path colour is purple."""
 INCHES = 9.0
 """Longest side of the plot area, inches (at ``DPI``: 1350 px)."""
 DPI = 150
@@ -160,6 +162,11 @@ def _paths(ax, rows: list[dict], xy: np.ndarray) -> list[Line2D]:
             colours = [_colour(rows[i].get("winner") or "", order) for i in idx[:-1]]
             seg = np.stack((track[:-1], track[1:]), axis=1)
             ax.add_collection(LineCollection(seg, colors=colours, linewidths=2.0, zorder=3))
+        main = Counter(rows[i].get("winner") or "" for i in idx).most_common(1)[0][0]
+        rare = [i for i in idx if (rows[i].get("winner") or "") != main]  # a turn on the spot
+        if rare:  # draws no line: mark each such tick
+            c = [_colour(rows[i].get("winner") or "", order) for i in rare]
+            ax.scatter(xy[rare, 0], xy[rare, 1], s=14, c=c, linewidths=0, zorder=4)
         ax.plot(*track[0], "o", ms=9, mfc="#2ca02c", mec="black", zorder=5)
         ax.plot(*track[-1], "s", ms=8, mfc="black", mec="white", zorder=5)
     handles = [
