@@ -84,6 +84,7 @@ class FoxgloveNode:
         self.robots: set[str] = set()  # the world's, or seen on a key before it was known
         self.listed = False  # the world's robot list is known
         self.unknown = 0  # messages of a robot the world does not list, dropped
+        self.epoch: int | None = None  # the newest Clock's run epoch
         self.answered: set[str] = set()  # keys whose query has been answered
         self.lock = threading.Lock()
         self.subs, self.inboxes = [], []
@@ -105,9 +106,20 @@ class FoxgloveNode:
                     return
                 if not self.admit(msg.robot):
                     return
+            else:
+                self.new_run(msg.epoch)
             self.put(key, msg)
 
         return on_message
+
+    def new_run(self, epoch: int) -> None:
+        """A Clock of another epoch than the last (a reset, or a new or restarted simulator,
+        perhaps of another world): ask the world and the robots' infos again."""
+        with self.lock:
+            if self.epoch is not None and epoch != self.epoch:
+                k = self.keys
+                self.answered -= {k.world(), *(k.robot_info(r) for r in self.robots)}
+            self.epoch = epoch
 
     def admit(self, robot: str) -> bool:
         """Is ``robot`` one to bridge: listed by the world, or (before the world is known) one

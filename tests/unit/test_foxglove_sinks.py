@@ -162,3 +162,15 @@ def test_an_mcap_path_that_is_a_folder_is_refused(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         service.cli(["--mcap", str(tmp_path)])
     assert exc.value.code == 2 and "is a folder" in capsys.readouterr().err
+
+
+def test_a_new_run_asks_the_world_and_the_infos_again():
+    fox = service.FoxgloveNode(StubSession(), Keys("ns"))
+    k = fox.keys
+    fox.robots = {"r0"}
+    fox.answered = {k.world(), k.robot_info("r0"), k.map_snapshot("r0")}
+    fox.new_run(5)
+    fox.new_run(5)
+    assert len(fox.answered) == 3  # the same run
+    fox.new_run(6)  # a reset or another simulator: its world may differ
+    assert fox.answered == {k.map_snapshot("r0")}  # the mapper keeps its map over a reset
