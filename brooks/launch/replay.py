@@ -19,8 +19,9 @@ as they do live.
 
 Every payload is checked with the codec before it goes out (a file written by another tool
 may hold anything): one that does not decode, or is not its channel's message class, is counted
-and dropped, and the counts are in the last line. The replay logs in as the simulator (on a
-locked router only the simulator's keys get through). Missing file or a bad flag: exit 2; a
+and dropped, and the counts are in the last line. The replay logs in as the simulator (the
+credentials ``brooks up`` made are found as ``brooks ps`` finds them; on a locked router only
+the simulator's keys get through). Missing file or a bad flag: exit 2; a
 damaged or foreign file, or no router: one line, exit 1.
 """
 
@@ -234,10 +235,16 @@ def recorded_robots(rec: Recording) -> list[str]:
     return sorted(robots)
 
 
-def main(cfg: bus.BusConfig, rec: Recording, args: argparse.Namespace, stop) -> int:
+def main(
+    cfg: bus.BusConfig, rec: Recording, args: argparse.Namespace, stop, fallback: bool = False
+) -> int:
     """Replay ``rec`` onto ``cfg``'s bus; 0 when every message went out (and, in lock-step,
-    every tick was answered in time)."""
-    session = open_bus(cfg, fallback=False)
+    every tick was answered in time). ``fallback``: the credentials were found by default."""
+    try:
+        session = open_bus(cfg, fallback)
+    except bus.CredentialsError as exc:
+        print(f"brooks replay: {exc}", file=sys.stderr)
+        return 1
     if session is None:
         where = ", ".join(cfg.connect) or "(no endpoint)"
         print(f"brooks replay: no Zenoh router reachable at {where}", file=sys.stderr)
@@ -368,7 +375,10 @@ def cli(argv: list[str]) -> int:
         print(f"brooks replay: {exc}", file=sys.stderr)
         return 1
     cfg.connect_timeout = CONNECT_TIMEOUT_S
-    return node.run(args, main, cfg, rec, args)
+    fallback = cfg.credentials is None
+    if fallback and bus.auth.has_secret(bus.auth.default_dir(cfg.namespace), "sim"):
+        cfg.credentials = str(bus.auth.default_dir(cfg.namespace))  # the one `brooks up` made
+    return node.run(args, main, cfg, rec, args, fallback=fallback)
 
 
 if __name__ == "__main__":

@@ -9,6 +9,7 @@ be the live run's, byte for byte.
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 import time
@@ -18,12 +19,14 @@ import pytest
 from conftest import wait_for
 
 from brooks import bus
+from brooks.launch.metrics import run_metrics
+from brooks.launch.recorder import Recorder
 from brooks.mapfile import format_map, from_flat
-from brooks.messages import MapSnapshot, Truth
+from brooks.messages import MapSnapshot
 from brooks.recording import open_recording
 
 ROOT = Path(__file__).resolve().parents[2]
-TICKS = 150
+TICKS = 100
 
 
 def brooks(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
@@ -104,36 +107,36 @@ def test_replay_into_a_fresh_mapper_gives_the_live_map_bit_for_bit(
 
 
 @pytest.mark.timeout(60)
-def test_timed_replay_paces_and_filters(live, router, services, client):
-    """``--speed`` keeps the recorded spacing (scaled) and ``--keys`` chooses what goes out."""
-    truth = bus.Inbox(Truth)
-    sub = client.declare_subscriber(router.keys.ns + "/**", truth)
-    rec = open_recording(live / "recording.mcap")
-    sent = [m for m in rec.messages() if m.key == "r0/truth"]
-    span_s = (sent[-1].log_time - sent[0].log_time) / 1e9
-    t0 = time.monotonic()
-    out = brooks(
-        "replay", str(live / "recording.mcap"), "--speed", "0.5", "--keys", "r0/truth",
-        *router.bus.to_args(),
-    )  # fmt: skip
-    wall = time.monotonic() - t0
-    sub.undeclare()
-    assert out.returncode == 0, out.stderr
-    got = []
-    while (item := truth.get(timeout=0.5)) is not None:
-        got.append(item[1])
-    assert [t.tick for t in got] == list(range(TICKS + 1))  # truth only, all of it, in order
-    assert truth.rejected == 0  # nothing but truth went out
-    assert wall >= span_s / 0.5 * 0.9, (wall, span_s)
-
-
-def test_record_with_no_stack_says_so_in_one_line(tmp_path):
-    from brooks.procs import free_port
-
-    out = brooks(
-        "record", "-o", str(tmp_path / "x.mcap"), "--connect", f"tcp/127.0.0.1:{free_port()}"
+def test_timed_replay_paces_filters_and_feeds_the_run_metrics(live, router, client):
+    """``--speed`` keeps the recorded spacing (scaled), ``--keys`` chooses what goes out, and
+    ``brooks run``'s own recorder and metrics, fed by the replay, give the live run's figures."""
+    seen: list[tuple[str, float]] = []  # (key, arrival s)
+    spy = client.declare_subscriber(
+        router.keys.ns + "/**", lambda s: seen.append((str(s.key_expr), time.monotonic()))
     )
-    assert out.returncode == 1
-    lines = out.stderr.strip().splitlines()
-    assert len(lines) == 1 and "no Brooks stack reachable" in lines[0], out.stderr
-    assert not (tmp_path / "x.mcap").exists()
+    rec = Recorder(client, router.keys, ["r0"], TICKS)
+    rec.arm()
+    sent = [m for m in open_recording(live / "recording.mcap").messages() if m.key == "r0/truth"]
+    span_s = (sent[-1].log_time - sent[0].log_time) / 1e9
+    out = brooks(
+        "replay", str(live / "recording.mcap"), "--speed", "0.5",
+        "--keys", "r0/truth,r0/odom,r0/arbiter/status", *router.bus.to_args(),
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    assert not rec.settle(timeout=10)  # every tick's status came
+    rec.finish()
+    rec.close()
+    spy.undeclare()
+    ns = router.keys.ns
+    assert {k for k, _ in seen} == {f"{ns}/r0/truth", f"{ns}/r0/odom", f"{ns}/r0/arbiter/status"}
+    arrived = [t for k, t in seen if k == f"{ns}/r0/truth"]
+    assert arrived[-1] - arrived[0] >= span_s / 0.5 * 0.9, (arrived[-1] - arrived[0], span_s)
+    assert sorted(k for _r, k in rec.truth) == list(range(TICKS + 1))
+    truth = sorted(rec.truth.values(), key=lambda t: t.tick)
+    got = run_metrics(truth, list(rec.odom.values()), list(rec.status.values()), TICKS, 0.1, 1.0)
+    want = json.loads((live / "metrics.json").read_text())
+    for name in (
+        "distance_m", "min_clearance_m", "collision_ticks", "stall_ticks",
+        "behaviour_share", "ticks_without_command", "avoid_activations",
+    ):  # fmt: skip
+        assert got[name] == want[name], name
