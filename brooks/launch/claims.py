@@ -288,8 +288,10 @@ CLAIMS = (
         "architecture",
         "map_line_coverage",
         ">= 0.5 and < 0.95",
-        "Brooks' run covers nearly every wall in 3,000 ticks: the cone sonar's 5 m range and "
-        "the line extraction see the obstacle's far sides from across the arena.",
+        "Brooks' robot follows the enclosure for a whole lap (follow won 92 % of the ticks) "
+        "and the cone sonar, 5 m in range, reaches all four sides of the box from its path, so "
+        "the map covers nearly all the wall length; the seed's robot followed the wall round "
+        "two corners only (its Fig. 15).",
     ),
 )
 """Every claim of the seed's experiments, in the report's order."""

@@ -170,8 +170,11 @@ def generate(names, scenarios: Path, out: Path, runs: Path, jobs: int = 2) -> tu
     """Run ``names`` (scenario stems under ``scenarios``) into ``runs``, write
     ``out/experiments.md`` and its figures; (the Markdown, runs that gave no metrics)."""
     paths = {n: scenarios / f"{n}.toml" for n in names}
+    longest = sorted(names, key=lambda n: -load_scenario(paths[n]).ticks)  # no long tail
     with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
-        done = dict(zip(names, pool.map(lambda n: run_one(paths[n], runs / n), names), strict=True))
+        got = list(pool.map(lambda n: run_one(paths[n], runs / n), longest))
+    ran = dict(zip(longest, got, strict=True))
+    done = {n: ran[n] for n in names}
     figs = out / FIGURES
     figs.mkdir(parents=True, exist_ok=True)
     figures, descriptions = {}, {}
