@@ -76,7 +76,7 @@ class FoxgloveNode:
     fetches the world, each robot's info and each mapper's snapshot into the same queue, so the
     translator runs on one thread only."""
 
-    def __init__(self, session, keys: Keys, retry: float = 1.0, query_timeout: float = 0.5):
+    def __init__(self, session, keys: Keys, retry: float = 0.5, query_timeout: float = 0.5):
         self.session, self.keys = session, keys
         self.retry, self.query_timeout = retry, query_timeout
         self.queue: queue.Queue = queue.Queue(maxsize=QUEUE_MAX)

@@ -32,7 +32,7 @@ from websockets.sync.client import connect
 from brooks import bus
 from brooks.messages import ArbiterStatus, MapLines, MapPoints, Pose
 from brooks.procs import free_port
-from tests.conftest import truth_at, wait_for
+from tests.conftest import UpStack, truth_at, wait_for
 from tests.integration.test_behaviours_stack import resume
 
 N = 40
@@ -260,3 +260,30 @@ def test_port_in_use_one_line_exit_1(router):
     lines = out.stderr.strip().splitlines()
     assert len(lines) == 1 and f"cannot listen on 127.0.0.1:{port}" in lines[0], lines
     assert "--port" in lines[0]
+
+
+def try_client(url: str) -> FoxgloveClient | None:
+    try:
+        return FoxgloveClient(url)
+    except OSError:  # not listening yet
+        return None
+
+
+@pytest.mark.timeout(120)
+def test_brooks_up_runs_the_bridge_as_a_row_of_a_locked_stack(tmp_path):
+    """``brooks up --foxglove PORT``: the supervisor's row logs in as the viewer and serves."""
+    port = free_port()
+    stack = UpStack(tmp_path, "--services", "sim,foxglove", "--foxglove", str(port))
+    fox_client = None
+    try:
+        fox_client = wait_for(
+            lambda: try_client(f"ws://127.0.0.1:{port}"), timeout=60, what="the bridge"
+        )
+        wait_for(lambda: fox_client.count("/r0/truth") >= 5, timeout=30, what="live truth")
+        wait_for(lambda: fox_client.count("/world/walls") == 1, timeout=30, what="the walls")
+        wait_for(lambda: "/r0/sonar" in fox_client.channels, timeout=10, what="r0's topics")
+        assert "running" in stack.table()["foxglove"]
+    finally:
+        if fox_client is not None:
+            fox_client.close()
+        stack.close()
