@@ -368,7 +368,11 @@ def writable_file(text: str) -> Path:
 
 def build_parser() -> argparse.ArgumentParser:
     """The cli's flags: WebSocket address, the MCAP file, the cloud period; log and bus flags."""
-    p = node.parser("brooks foxglove", __doc__.splitlines()[0].strip("`"), "viewer")
+    about = (
+        "Bridge a running stack to Foxglove: a live WebSocket server (--port) and/or a "
+        "Foxglove-native MCAP file (--mcap); docs/recording.md, Foxglove."
+    )
+    p = node.parser("brooks foxglove", about, "viewer")
     p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
     p.add_argument(
         "--port",
@@ -376,7 +380,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=8765,
         help="Foxglove WebSocket port (default 8765; 0 = any free port)",
     )
-    p.add_argument("--mcap", type=writable_file, metavar="FILE", help="also write this MCAP")
+    p.add_argument(
+        "--mcap",
+        type=writable_file,
+        metavar="FILE",
+        help="also write a Foxglove-native MCAP file (replaced if it exists; closed on SIGTERM)",
+    )
     p.add_argument(
         "--no-server", action="store_true", help="no WebSocket server: only write --mcap"
     )
