@@ -42,6 +42,9 @@ WALL, POINT, LINE = "black", "#c2a5cf", "#6a3d9a"
 INCHES = 9.0
 """Longest side of the plot area, inches (at ``DPI``: 1350 px)."""
 DPI = 150
+JUMP_M = 0.5
+"""m between a robot's consecutive ticks beyond which no path is drawn (a reset or teleport
+moved it; driving moves it at most 0.075 m a tick)."""
 
 
 class TraceError(ValueError):
@@ -94,6 +97,11 @@ def read_trace(path: str | Path) -> list[dict]:
         row["winner"] = raw.get("winner", "")
         rows.append(row)
     return rows
+
+
+def _pct(share: float) -> str:
+    """A share as a percentage: whole from 10 %, one decimal below (0.2 %, not 0 %)."""
+    return f"{share:.0%}" if share >= 0.1 else f"{share:.1%}"
 
 
 def _colour(name: str, order: dict[str, str]) -> str:
@@ -161,7 +169,9 @@ def _paths(ax, rows: list[dict], xy: np.ndarray) -> list[Line2D]:
         if len(track) > 1:
             colours = [_colour(rows[i].get("winner") or "", order) for i in idx[:-1]]
             seg = np.stack((track[:-1], track[1:]), axis=1)
-            ax.add_collection(LineCollection(seg, colors=colours, linewidths=2.0, zorder=3))
+            keep = np.hypot(*(track[1:] - track[:-1]).T) <= JUMP_M  # not across a reset
+            colours = [c for c, k in zip(colours, keep, strict=True) if k]
+            ax.add_collection(LineCollection(seg[keep], colors=colours, linewidths=2.0, zorder=3))
         main = Counter(rows[i].get("winner") or "" for i in idx).most_common(1)[0][0]
         rare = [i for i in idx if (rows[i].get("winner") or "") != main]  # a turn on the spot
         if rare:  # draws no line: mark each such tick
@@ -171,7 +181,7 @@ def _paths(ax, rows: list[dict], xy: np.ndarray) -> list[Line2D]:
         ax.plot(*track[-1], "s", ms=8, mfc="black", mec="white", zorder=5)
     handles = [
         Line2D(
-            [], [], color=_colour(n, order), lw=3, label=f"{n or 'none'} won {c / len(rows):.0%}"
+            [], [], color=_colour(n, order), lw=3, label=f"{n or 'none'} won {_pct(c / len(rows))}"
         )
         for n, c in sorted(wins.items(), key=lambda kv: -kv[1])
     ]

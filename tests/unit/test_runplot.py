@@ -68,3 +68,19 @@ def test_a_bad_trace_is_refused_with_file_and_line(tmp_path, text, message):
 def test_a_missing_trace_names_the_file(tmp_path):
     with pytest.raises(TraceError, match="nosuch.csv: cannot read: No such file"):
         read_trace(tmp_path / "nosuch.csv")
+
+
+def test_no_path_is_drawn_across_a_reset(tmp_path):
+    """A robot put back 14 m by a reset (two ticks far apart): no follow line across the
+    picture, only the legend's; the same stretch driven in 0.05 m steps is a line."""
+
+    def follow_pixels(xs) -> int:
+        rows = [
+            {"tick": k, "robot": "r0", "x": x, "y": x, "winner": "follow"} for k, x in enumerate(xs)
+        ]
+        draw_run(tmp_path / "j.png", [0, 0, 12, 0, 12, 0, 12, 12], rows)
+        return _has(np.asarray(Image.open(tmp_path / "j.png").convert("RGB")), COLOURS["follow"])
+
+    jumped = follow_pixels([1.0, 11.0, 11.05])
+    driven = follow_pixels(list(np.arange(1.0, 11.0, 0.05)))
+    assert jumped < 500 and driven > 3000
