@@ -85,6 +85,7 @@ class FoxgloveNode:
         self.listed = False  # the world's robot list is known
         self.unknown = 0  # messages of a robot the world does not list, dropped
         self.epoch: int | None = None  # the newest Clock's run epoch
+        self.wake = threading.Event()  # set: the asker asks now
         self.answered: set[str] = set()  # keys whose query has been answered
         self.lock = threading.Lock()
         self.subs, self.inboxes = [], []
@@ -119,6 +120,7 @@ class FoxgloveNode:
             if self.epoch is not None and epoch != self.epoch:
                 k = self.keys
                 self.answered -= {k.world(), *(k.robot_info(r) for r in self.robots)}
+                self.wake.set()
             self.epoch = epoch
 
     def admit(self, robot: str) -> bool:
@@ -129,6 +131,7 @@ class FoxgloveNode:
                 return True
             if not self.listed and len(self.robots) < MAX_UNLISTED:
                 self.robots.add(robot)
+                self.wake.set()  # ask for its info now: its sonar sweeps wait for it
                 return True
             self.unknown += 1
             return False
@@ -148,10 +151,12 @@ class FoxgloveNode:
                 log.warning("foxglove queue full: %d messages dropped", self.dropped)
 
     def ask_loop(self, stop: threading.Event) -> None:
-        """Until ``stop``: ask, every ``retry`` s, for what has not been answered yet."""
+        """Until ``stop``: ask, every ``retry`` s and at once when a robot is first seen or a
+        new run starts, for what has not been answered yet."""
         while not stop.is_set():
             self.poll()
-            stop.wait(self.retry)
+            self.wake.wait(self.retry)
+            self.wake.clear()
 
     def poll(self) -> None:
         """Ask the world (its robot list), then each robot's info and map snapshot, once each."""
@@ -345,6 +350,7 @@ def main(
                 asker.start()
                 bridge.run(stop)
                 fox.close()
+                fox.wake.set()
                 asker.join(2.0)
         finally:
             sinks.close()
