@@ -82,13 +82,17 @@ def render_png(
 
     for x1, y1, x2, y2 in truth:
         draw.line([px(x1, y1), px(x2, y2)], fill=WALL, width=wall_w)
-    if len(pts):
-        u = (pts[:, 0] - x0) * scale
-        v = size[1] - 1 - (pts[:, 1] - y0) * scale
-        offsets = range(-dot, dot + 1)  # a 3 x 3 dot (more when grown), one pass per offset
-        for du in offsets:
-            for dv in offsets:
-                draw.point(list(zip((u + du).tolist(), (v + dv).tolist(), strict=True)), fill=POINT)
+    if len(pts):  # a 3 x 3 dot (more when grown), painted into the pixels: one pass per offset
+        u = np.floor((pts[:, 0] - x0) * scale).astype(int)  # the pixel Pillow's point takes
+        v = np.floor(size[1] - 1 - (pts[:, 1] - y0) * scale).astype(int)
+        pix = np.array(img)
+        for du in range(-dot, dot + 1):
+            for dv in range(-dot, dot + 1):
+                uu, vv = u + du, v + dv
+                ok = (uu >= 0) & (uu < size[0]) & (vv >= 0) & (vv < size[1])
+                pix[vv[ok], uu[ok]] = POINT
+        img = Image.fromarray(pix)
+        draw = ImageDraw.Draw(img)
     for x1, y1, x2, y2 in segs:
         draw.line([px(x1, y1), px(x2, y2)], fill=LINE, width=line_w)
     home = next((o for o in data.objects if o.type == "RobotHome"), None)
