@@ -1,6 +1,6 @@
 """``brooks foxglove`` over a live stack: real processes on a real Zenoh router on loopback.
 
-A short lock-step run (sim paused at tick ``N``, the mapper, an arbiter with no behaviours)
+A short lock-step run (sim paused at tick ``N``, the mapper, cruise and the arbiter)
 bridged with ``--mcap`` and a WebSocket server on a free port. A Foxglove WebSocket client
 (the ``websockets`` package, subprotocol ``foxglove.sdk.v1``: the only one foxglove-sdk 0.30
 accepts; the protocol is ``foxglove.websocket.v1`` under its new name) subscribes before the run
@@ -39,6 +39,8 @@ N = 40
 """The sim pauses once tick N is published: ticks 0..N, N + 1 of each sim topic."""
 SUBPROTOCOL = "foxglove.sdk.v1"
 WANTED = ("/r0/arbiter", "/r0/truth", "/world/walls")
+CRUISE_ROW = {"name": "cruise", "priority": 10, "state": "CRUISE", "alive": True, "answered": True,
+              "active": True, "suppressed": False, "required": False, "winner": True}  # fmt: skip
 
 
 class FoxgloveClient:
@@ -146,6 +148,7 @@ def test_bridge_serves_a_live_stack_and_writes_a_foxglove_mcap(router, client, s
     services.start("sim", "sim", "--mode", "lockstep", "--map", "arena", "--seed", "1",
                    "--pause-at", str(N))  # fmt: skip
     services.start("mapper", "mapper")
+    services.start("cruise", "behaviour", "cruise")  # moving, so that the mapper maps
     services.start("arbiter", "arbiter")
     fox = services.start("foxglove", "foxglove", "--port", "0", "--mcap", str(mcap),
                          "--cloud-period", "0")  # fmt: skip
@@ -158,6 +161,11 @@ def test_bridge_serves_a_live_stack_and_writes_a_foxglove_mcap(router, client, s
         lambda: "arbiter" in bus.alive_names(client, keys.alive_controllers("r0")),
         timeout=30,
         what="arbiter token",
+    )
+    wait_for(
+        lambda: "cruise" in bus.alive_names(client, keys.alive_behaviours("r0")),
+        timeout=30,
+        what="cruise token",
     )
 
     with pytest.raises(InvalidStatus):  # the old name alone is refused by foxglove-sdk 0.30
@@ -178,7 +186,8 @@ def test_bridge_serves_a_live_stack_and_writes_a_foxglove_mcap(router, client, s
         time.sleep(0.5)  # the sim is paused: nothing more is coming
         rows = [json.loads(p) for _t, p in fox_client.got["/r0/arbiter"]]
         assert [r["tick"] for r in rows] == list(range(N + 1))
-        assert all(r["robot"] == "r0" and r["winner"] == "" for r in rows)
+        assert all(r["robot"] == "r0" and r["winner"] == "cruise" for r in rows)
+        assert all(r["behaviours"] == [dict(CRUISE_ROW)] for r in rows[1:])
         assert fox_client.count("/r0/truth") == N + 1
         assert [t for t, _p in fox_client.got["/r0/truth"]] == [k * 100_000_000 for k in
                                                                  range(N + 1)]  # fmt: skip
