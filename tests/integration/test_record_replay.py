@@ -16,9 +16,9 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import wait_for
+from conftest import UpStack, wait_for
 
-from brooks import bus
+from brooks import bus, codec
 from brooks.launch.metrics import run_metrics
 from brooks.launch.recorder import Recorder
 from brooks.mapfile import format_map, from_flat
@@ -140,3 +140,30 @@ def test_timed_replay_paces_filters_and_feeds_the_run_metrics(live, router, clie
         "behaviour_share", "ticks_without_command", "avoid_activations",
     ):  # fmt: skip
         assert got[name] == want[name], name
+
+
+@pytest.mark.timeout(90)
+def test_brooks_up_record_takes_a_locked_stack_from_tick_0_to_its_maps(tmp_path):
+    """The recorder row logs in with the stack's credentials, is live before the lock-step
+    simulator resumes, and is stopped (SIGINT to brooks up) before the mapper it asks."""
+    path = tmp_path / "up.mcap"
+    stack = UpStack(
+        tmp_path, "--mode", "lockstep", "--behaviours", "avoid,wander", "--record", str(path)
+    )
+    try:
+
+        def far_enough():
+            item = stack.truth.get(timeout=0.1)
+            return item is not None and item[1].tick >= 50
+
+        wait_for(far_enough, timeout=60, what="tick 50 of the recorded stack")
+    finally:
+        stack.close()
+    assert stack.proc.returncode == 0, stack.log_path.read_text()[-3000:]
+    rec = open_recording(path)
+    msgs = list(rec.messages())
+    ticks = [codec.decode(m.payload).tick for m in msgs if m.key == "r0/odom"]
+    assert len(ticks) > 50 and ticks == list(range(len(ticks)))  # every tick, from 0
+    replies = {m.key for m in msgs if m.kind == "reply"}
+    assert replies == {"world", "r0/info", "r0/map/snapshot"}
+    assert rec.metadata["dropped"] == "{}"
