@@ -4,5 +4,6 @@ Foxglove's WebSocket protocol and/or into a Foxglove-native MCAP file (docs/reco
 
 ``shapes`` builds the Foxglove messages (pure geometry, SI units), ``translate`` turns each Brooks
 message into them (pure, no transport), ``sinks`` owns the WebSocket server and the MCAP writer,
-and ``service`` is the thin Zenoh node and the ``brooks foxglove`` command.
+``feed`` is the Zenoh node (subscriptions, queries, bounds) and ``service`` the main loop and the
+``brooks foxglove`` command.
 """

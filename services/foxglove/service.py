@@ -28,37 +28,21 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from brooks.services.foxglove import shapes
+from brooks.services.foxglove.feed import FoxgloveNode
 from brooks.services.foxglove.sinks import BindError, Sinks
 from brooks.services.foxglove.translate import CLOUD_PERIOD, Translator, topics_of
 
 from brooks import bus, messages, node
-from brooks.codec import max_bytes
-from brooks.keys import Keys
 from brooks.logs import clip
 
 log = logging.getLogger("brooks.foxglove")
 
 CONNECT_TIMEOUT_S = 2.0
 """s to reach the router before saying that no stack is running."""
-MAX_ROBOTS = 256
-"""Robots taken from a WorldInfo (the simulator is measured up to 100)."""
-MAX_UNLISTED = 16
-"""Robots accepted from messages before the WorldInfo says which exist."""
-QUEUE_MAX = 16384
-"""Messages waiting for the main thread; more are dropped and counted (it is far faster)."""
+LOOPBACK = ("127.0.0.1", "localhost", "::1")
+"""Hosts that only this machine reaches."""
 PROGRESS_S = 10.0
 """s wall between two progress lines in the log."""
-TOPICS = (
-    ("clock", messages.Clock),
-    ("*/truth", messages.Truth),
-    ("*/odom", messages.Odom),
-    ("*/sonar", messages.Sonar),
-    ("*/map/pose", messages.Pose),
-    ("*/map/points", messages.MapPoints),
-    ("*/map/lines", messages.MapLines),
-    ("*/arbiter/status", messages.ArbiterStatus),
-)
-"""What the bridge subscribes to under ``<ns>/``, with each topic's message class."""
 
 
 @dataclass
@@ -69,135 +53,6 @@ class FoxgloveOptions:
     port: int | None = 8765  # WebSocket port; 0: any free one; None: no server (--no-server)
     mcap: Path | None = None  # Foxglove-native MCAP to write
     cloud_period: float = CLOUD_PERIOD  # s of sim time between sends of a robot's map cloud
-
-
-class FoxgloveNode:
-    """The bridge's Zenoh side: subscriptions into one bounded queue, and an asker thread that
-    fetches the world, each robot's info and each mapper's snapshot into the same queue, so the
-    translator runs on one thread only."""
-
-    def __init__(self, session, keys: Keys, retry: float = 0.5, query_timeout: float = 0.5):
-        self.session, self.keys = session, keys
-        self.retry, self.query_timeout = retry, query_timeout
-        self.queue: queue.Queue = queue.Queue(maxsize=QUEUE_MAX)
-        self.dropped = 0
-        self.robots: set[str] = set()  # the world's, or seen on a key before it was known
-        self.listed = False  # the world's robot list is known
-        self.unknown = 0  # messages of a robot the world does not list, dropped
-        self.epoch: int | None = None  # the newest Clock's run epoch
-        self.wake = threading.Event()  # set: the asker asks now
-        self.answered: set[str] = set()  # keys whose query has been answered
-        self.lock = threading.Lock()
-        self.subs, self.inboxes = [], []
-        for topic, cls in TOPICS:
-            inbox = bus.Inbox(cls, name=f"foxglove {topic}")
-            self.inboxes.append(inbox)
-            inbox.on_message = self._handler(inbox, topic)
-            self.subs.append(session.declare_subscriber(f"{keys.ns}/{topic}", inbox))
-
-    def _handler(self, inbox: bus.Inbox, topic: str):
-        """The on_message of one topic: the key must name the message's robot; then queue."""
-        ns, suffix = self.keys.ns, topic.removeprefix("*/")
-        per_robot = topic.startswith("*/")
-
-        def on_message(key: str, msg) -> None:
-            if per_robot:
-                if key != f"{ns}/{msg.robot}/{suffix}":
-                    inbox.reject(key, f"robot {clip(msg.robot, 80)!r} differs from the key")
-                    return
-                if not self.admit(msg.robot):
-                    return
-            else:
-                self.new_run(msg.epoch)
-            self.put(key, msg)
-
-        return on_message
-
-    def new_run(self, epoch: int) -> None:
-        """A Clock of another epoch than the last (a reset, or a new or restarted simulator,
-        perhaps of another world): ask the world and the robots' infos again."""
-        with self.lock:
-            if self.epoch is not None and epoch != self.epoch:
-                k = self.keys
-                self.answered -= {k.world(), *(k.robot_info(r) for r in self.robots)}
-                self.wake.set()
-            self.epoch = epoch
-
-    def admit(self, robot: str) -> bool:
-        """Is ``robot`` one to bridge: listed by the world, or (before the world is known) one
-        of the first ``MAX_UNLISTED`` seen? Others are counted in ``unknown`` and dropped."""
-        with self.lock:
-            if robot in self.robots:
-                return True
-            if not self.listed and len(self.robots) < MAX_UNLISTED:
-                self.robots.add(robot)
-                self.wake.set()  # ask for its info now: its sonar sweeps wait for it
-                return True
-            self.unknown += 1
-            return False
-
-    @property
-    def rejected(self) -> int:
-        """Messages the inboxes refused (undecodable, oversized, wrong class or key)."""
-        return sum(inbox.rejected for inbox in self.inboxes)
-
-    def put(self, key: str, msg) -> None:
-        """Queue one message for the main thread, or drop and count it if the queue is full."""
-        try:
-            self.queue.put_nowait((key, msg))
-        except queue.Full:
-            self.dropped += 1
-            if self.dropped == 1 or self.dropped % 1000 == 0:
-                log.warning("foxglove queue full: %d messages dropped", self.dropped)
-
-    def ask_loop(self, stop: threading.Event) -> None:
-        """Until ``stop``: ask, every ``retry`` s and at once when a robot is first seen or a
-        new run starts, for what has not been answered yet."""
-        while not stop.is_set():
-            self.poll()
-            self.wake.wait(self.retry)
-            self.wake.clear()
-
-    def poll(self) -> None:
-        """Ask the world (its robot list), then each robot's info and map snapshot, once each."""
-        k = self.keys
-        world = self._ask(k.world(), messages.WorldInfo)
-        if world is not None:
-            with self.lock:
-                self.robots, self.listed = set(world.robots[:MAX_ROBOTS]), True
-        with self.lock:
-            robots = sorted(self.robots)
-        for r in robots:
-            self._ask(k.robot_info(r), messages.RobotInfo)
-            self._ask(k.map_snapshot(r), messages.MapSnapshot)
-
-    def _ask(self, key: str, expected: type):
-        """Query ``key`` unless answered before; the reply is queued (and returned)."""
-        if key in self.answered:
-            return None
-        limit = max_bytes(expected)
-        try:
-            for reply in self.session.get(key, timeout=self.query_timeout):
-                if reply.ok is None:
-                    continue
-                try:
-                    if len(reply.ok.payload) > limit:  # before copying it out
-                        raise bus.DecodeError(f"reply of {len(reply.ok.payload)} bytes")
-                    msg = bus.decode(reply.ok.payload.to_bytes(), expected)
-                except bus.DecodeError as exc:
-                    log.warning("bad reply on %s: %s", clip(key), clip(exc))
-                    continue
-                self.answered.add(key)
-                self.put(key, msg)
-                return msg
-        except Exception as exc:  # zenoh errors while the router is away or closing
-            log.debug("query %s failed: %s", key, exc)
-        return None
-
-    def close(self) -> None:
-        """Undeclare the subscriptions (the session is the caller's to close)."""
-        for s in self.subs:
-            s.undeclare()
 
 
 class Bridge:
@@ -338,6 +193,8 @@ def main(
             fox.close()
             say(f"cannot write {options.mcap}: {clip(exc)}")
             return 1
+        if sinks.server is not None and options.host not in LOOPBACK:
+            log.warning("serving on %s: anyone who reaches it sees the stack (no login)", sinks.url)
         bridge = Bridge(fox, Translator(options.cloud_period), sinks)
         try:
             with node.tokens(session, bus_cfg.keys.alive("foxglove")):

@@ -7,7 +7,7 @@ import json
 import socket
 
 import pytest
-from brooks.services.foxglove import service
+from brooks.services.foxglove import feed, service
 from brooks.services.foxglove.sinks import BindError, Sinks
 from brooks.services.foxglove.translate import Translator, topics_of
 from conftest import status_at, truth_at
@@ -113,9 +113,9 @@ class StubSession:
 
 def test_robots_are_bounded_before_and_after_the_world_is_known():
     session = StubSession()
-    fox = service.FoxgloveNode(session, Keys("ns"))
+    fox = feed.FoxgloveNode(session, Keys("ns"))
     assert "ns/*/truth" in session.keys and "ns/clock" in session.keys
-    assert all(fox.admit(f"r{i}") for i in range(service.MAX_UNLISTED))
+    assert all(fox.admit(f"r{i}") for i in range(feed.MAX_UNLISTED))
     assert not fox.admit("one-too-many") and fox.unknown == 1
     assert fox.admit("r3")  # known ones stay
     fox.robots, fox.listed = {"r0"}, True  # what poll() does with the world's list
@@ -123,14 +123,14 @@ def test_robots_are_bounded_before_and_after_the_world_is_known():
 
 
 def test_a_full_queue_drops_and_counts():
-    fox = service.FoxgloveNode(StubSession(), Keys("ns"))
-    for i in range(service.QUEUE_MAX + 3):
+    fox = feed.FoxgloveNode(StubSession(), Keys("ns"))
+    for i in range(feed.QUEUE_MAX + 3):
         fox.put("k", i)
-    assert fox.dropped == 3 and fox.queue.qsize() == service.QUEUE_MAX
+    assert fox.dropped == 3 and fox.queue.qsize() == feed.QUEUE_MAX
 
 
 def test_the_summary_names_each_kind_of_drop(tmp_path):
-    fox = service.FoxgloveNode(StubSession(), Keys("ns"))
+    fox = feed.FoxgloveNode(StubSession(), Keys("ns"))
     fox.inboxes[1].reject("ns/r0/truth", "bad")
     fox.unknown = 4
     sinks = Sinks(port=None, mcap=tmp_path / "f.mcap")
@@ -165,7 +165,7 @@ def test_an_mcap_path_that_is_a_folder_is_refused(tmp_path, capsys):
 
 
 def test_a_new_run_asks_the_world_and_the_infos_again():
-    fox = service.FoxgloveNode(StubSession(), Keys("ns"))
+    fox = feed.FoxgloveNode(StubSession(), Keys("ns"))
     k = fox.keys
     fox.robots = {"r0"}
     fox.answered = {k.world(), k.robot_info("r0"), k.map_snapshot("r0")}
