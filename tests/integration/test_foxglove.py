@@ -31,7 +31,7 @@ from websockets.sync.client import connect
 
 from brooks import bus
 from brooks.messages import ArbiterStatus, MapLines, MapPoints, Pose
-from brooks.procs import free_port
+from brooks.procs import Child, free_port
 from tests.conftest import UpStack, truth_at, wait_for
 from tests.integration.test_behaviours_stack import resume
 
@@ -292,6 +292,19 @@ def test_brooks_up_runs_the_bridge_as_a_row_of_a_locked_stack(tmp_path):
         wait_for(lambda: fox_client.count("/world/walls") == 1, timeout=30, what="the walls")
         wait_for(lambda: "/r0/sonar" in fox_client.channels, timeout=10, what="r0's topics")
         assert "running" in stack.table()["foxglove"]
+
+        # a standalone bridge finds the stack's credentials as brooks ps does (the folder
+        # $BROOKS_CREDENTIALS names here), and SIGTERM leaves a finished file
+        mcap = tmp_path / "standalone.mcap"
+        where = ["--connect", f"tcp/127.0.0.1:{stack.port}", "--namespace", stack.ns]
+        alone = Child("fox", ["foxglove", "--no-server", "--mcap", str(mcap), *where],
+                      tmp_path / "standalone.log")  # fmt: skip
+        wait_for(lambda: "r0: info, 16 sonars" in alone.log_text(), timeout=30, what="info")
+        time.sleep(1.0)
+        assert alone.stop() == 0, alone.log_text()
+        topics = read_mcap(mcap)
+        assert topics["/world/walls"] == ("foxglove.SceneUpdate", 1)
+        assert topics["/r0/truth"][1] >= 5 and topics["/r0/sonar"][1] >= 5
     finally:
         if fox_client is not None:
             fox_client.close()
