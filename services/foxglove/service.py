@@ -61,6 +61,7 @@ class Bridge:
     def __init__(self, node_: FoxgloveNode, translator: Translator, sinks: Sinks):
         self.node, self.translator, self.sinks = node_, translator, sinks
         self.received = 0
+        self.failed = 0  # messages whose translation or sending raised
 
     def handle(self, key: str, msg) -> None:
         """Translate one message and send what it becomes."""
@@ -80,13 +81,24 @@ class Bridge:
         for out in self.translator.feed(key, msg):
             self.sinks.log(out)
 
+    def guarded(self, key: str, msg) -> None:
+        """``handle``, with a failure counted and logged (the first ten, then every hundredth)
+        rather than ending the bridge: a message the translator or the SDK chokes on is
+        dropped."""
+        try:
+            self.handle(key, msg)
+        except Exception:
+            self.failed += 1
+            if self.failed <= 10 or self.failed % 100 == 0:
+                log.exception("could not bridge %s (#%d)", clip(key), self.failed)
+
     def run(self, stop: threading.Event) -> None:
         """Until ``stop``: handle queued messages, resend latched topics to new subscribers,
         log progress; then handle what is left and send the last map clouds."""
         next_progress = time.monotonic() + PROGRESS_S
         while not stop.is_set():
             try:
-                self.handle(*self.node.queue.get(timeout=0.05))
+                self.guarded(*self.node.queue.get(timeout=0.05))
             except queue.Empty:
                 pass
             self.sinks.resend()
@@ -95,7 +107,7 @@ class Bridge:
                 log.info("%s", self.summary())
         while True:
             try:
-                self.handle(*self.node.queue.get_nowait())
+                self.guarded(*self.node.queue.get_nowait())
             except queue.Empty:
                 break
         for out in self.translator.flush():
@@ -108,6 +120,7 @@ class Bridge:
             "rejected": fox.rejected,  # the inboxes': undecodable, oversized, wrong key
             "unknown_robot": fox.unknown,
             "queue_full": fox.dropped,
+            "failed": self.failed,
             **self.translator.counts,
         }
         dropped = ", ".join(f"{k} {v}" for k, v in dropped.items() if v) or "none"

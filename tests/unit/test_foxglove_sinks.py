@@ -174,3 +174,20 @@ def test_a_new_run_asks_the_world_and_the_infos_again():
     assert len(fox.answered) == 3  # the same run
     fox.new_run(6)  # a reset or another simulator: its world may differ
     assert fox.answered == {k.map_snapshot("r0")}  # the mapper keeps its map over a reset
+
+
+def test_a_message_the_bridge_chokes_on_is_counted_not_fatal(tmp_path, monkeypatch):
+    fox = feed.FoxgloveNode(StubSession(), Keys("ns"))
+    sinks = Sinks(port=None, mcap=tmp_path / "f.mcap")
+    bridge = service.Bridge(fox, Translator(), sinks)
+
+    def broken(key, msg):
+        raise ValueError("the SDK refused it")
+
+    monkeypatch.setattr(bridge.translator, "feed", broken)
+    bridge.guarded("ns/r0/truth", truth_at(1))
+    monkeypatch.undo()
+    bridge.guarded("ns/r0/truth", truth_at(2))
+    sinks.close()
+    assert bridge.failed == 1 and sinks.sent["/r0/truth"] == 1
+    assert "failed 1" in bridge.summary()
