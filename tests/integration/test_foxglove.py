@@ -232,6 +232,12 @@ def test_bridge_serves_a_live_stack_and_writes_a_foxglove_mcap(router, client, s
         (r["x"], r["y"]) for r in truth
     ]
     assert all(p.frame_id == "world" for p in poses)
+    [walls] = decoded(mcap, "/world/walls")
+    assert walls.entities[0].id == "walls" and len(walls.entities[0].lines[0].points) == 2 * 8
+    sonar = decoded(mcap, "/r0/sonar")[-1].entities[0]
+    assert sonar.frame_id == "r0/base_link" and len(sonar.arrows) == 16
+    tf = decoded(mcap, "/tf")
+    assert {t.child_frame_id for t in tf} == {"r0/base_link", "r0/dead_reckoned"}
     cloud = decoded(mcap, "/r0/map/points")[-1]
     points = sum(len(m.xy) // 2 for m in msgs if isinstance(m, MapPoints))
     assert cloud.point_stride == 12 and len(cloud.data) == 12 * points  # every point, x y z
