@@ -37,7 +37,7 @@ log = logging.getLogger("brooks.run")
 
 SETTLE_S = 30.0
 """s at most that ``settle`` waits for the last statuses (a busy 2-core machine is slow)."""
-QUIET_S = 2.0
+QUIET_S = 5.0
 """s without a new status after which ``settle`` stops waiting (the arbiter sends no more)."""
 
 
@@ -171,13 +171,16 @@ class Recorder:
         """Wait for the ArbiterStatus of every recorded step; the (robot, step) still missing.
 
         The status of a tick leaves the arbiter after its command, so the simulator may be at
-        the next tick (and the run over) before it arrives. The wait ends when every status is
-        in, when none has come for ``quiet`` s (a dead or stopped arbiter sends no more), or
-        after ``timeout`` s in all (bounded: a busy machine may trickle them in)."""
+        the next tick (and the run over) before it arrives. An arbiter's statuses arrive in
+        order, so once every robot's status of the last step is in, a step still missing is a
+        gap that will not fill (no command that tick) and the wait ends. Until then it waits
+        while statuses keep coming: it stops when none has come for ``quiet`` s (a dead or
+        stopped arbiter sends no more), or after ``timeout`` s in all."""
         start = time.monotonic()
+        last = min(self.step, self.ticks)
         missing = self.pending()
-        since, count = start, len(missing)
-        while missing:
+        since, count, first = start, len(missing), list(missing)
+        while any((r, last) in missing for r in self.robots):
             now = time.monotonic()
             if now - start >= timeout or now - since >= quiet:
                 break
@@ -186,6 +189,11 @@ class Recorder:
             if len(missing) != count:
                 since, count = time.monotonic(), len(missing)
         self.settle_s = time.monotonic() - start
+        if len(first) > len(missing):
+            log.info(
+                "recorder: %d statuses were on their way at the end (first %s); %d came in %.3f s",
+                len(first), first[0], len(first) - len(missing), self.settle_s,
+            )  # fmt: skip
         return missing
 
     def finish(self) -> None:

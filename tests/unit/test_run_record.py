@@ -219,6 +219,18 @@ def test_a_status_that_never_comes_is_waited_for_a_bounded_time_and_said():
     assert settle_faults([("r0", 3)], 9, 0.3) == []  # only a gap, not the tail
 
 
+def test_a_gap_before_the_last_status_is_not_waited_for():
+    """Statuses arrive in order: with the last tick's in, the gap at 3 will not fill."""
+    rec = _recorder(ticks=9)
+    for k in range(10):
+        rec._on_truth(_Sample(_truth(k, 1)))
+        if k != 3:
+            rec._keeper(ArbiterStatus)(_Sample(_status(k, 1)))
+    t0 = time.monotonic()
+    assert rec.settle(timeout=5.0, quiet=2.0) == [("r0", 3)]
+    assert time.monotonic() - t0 < 0.5
+
+
 def test_the_trace_joins_truth_odometry_and_status_and_reads_back(tmp_path):
     rec = _recorder(ticks=2)
     for k in range(3):
