@@ -166,7 +166,7 @@ def draw_path(map_name: str, trace: Path, png: Path) -> bool:
     return True
 
 
-def generate(names, scenarios: Path, out: Path, runs: Path, jobs: int = 2) -> tuple[str, int]:
+def generate(names, scenarios: Path, out: Path, runs: Path, jobs: int = 4) -> tuple[str, int]:
     """Run ``names`` (scenario stems under ``scenarios``) into ``runs``, write
     ``out/experiments.md`` and its figures; (the Markdown, runs that gave no metrics)."""
     paths = {n: scenarios / f"{n}.toml" for n in names}
@@ -200,7 +200,7 @@ def cli(argv: list[str]) -> int:
     parser.add_argument("--out", default="docs", help="folder for experiments.md (default docs)")
     parser.add_argument("--only", default="", help="comma list of scenarios (default: all)")
     parser.add_argument("--scenarios", default=str(ROOT / "scenarios"), help="scenario folder")
-    parser.add_argument("--jobs", type=node.positive(int), default=2, help="runs at a time")
+    parser.add_argument("--jobs", type=node.positive(int), default=4, help="runs at a time")
     parser.add_argument("--runs", default="", help="keep the runs here (default: a temp dir)")
     args = parser.parse_args(argv)
     names = tuple(n for n in args.only.split(",") if n) or SCENARIOS
