@@ -153,7 +153,8 @@ def draw_run(
     if title:
         ax.set_title(title, fontsize=10)
     ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=9)
-    fig.savefig(path, dpi=DPI, bbox_inches="tight", pad_inches=0.15)
+    # no Software tag: the same run draws the same bytes whatever matplotlib's version
+    fig.savefig(path, dpi=DPI, bbox_inches="tight", pad_inches=0.15, metadata={"Software": None})
 
 
 def _paths(ax, rows: list[dict], xy: np.ndarray) -> list[Line2D]:

@@ -75,6 +75,7 @@ def test_same_seed_same_trace(tmp_path):
     assert metrics["map_points"] > 100
     del metrics["wall_time_s"], metrics_b["wall_time_s"]
     assert metrics == metrics_b
+    assert (tmp_path / "a" / "run.png").read_bytes() == (tmp_path / "b" / "run.png").read_bytes()
 
 
 @pytest.mark.timeout(900)
