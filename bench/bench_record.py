@@ -10,7 +10,8 @@ metrics.json (the experiment's own clock: from the resume to the last tick, star
 Printed: each run's rate and CPU (user + system of every process of the run, start-up
 included: ``RUSAGE_CHILDREN``, since the supervisor reaps its children), the recording's size
 and message count, the median rate and CPU of each side and their ratio and difference, and
-the load average at the start and end.
+the load average at the start and end. The recorder's own CPU (its process, start-up
+included) is the last figure of its closing line in OUT/logs/recorder.log.
 
 On a shared, loaded machine the rates move by +-20 % from run to run, more than recording
 costs, so the bench also times the recorder's own work, which load barely changes: the last
@@ -74,6 +75,8 @@ def one_run(out: Path, ticks: int, record: bool, mapper: bool) -> dict:
         path = out / "recording.mcap"
         rec = open_recording(path)
         row["messages"], row["mb"] = rec.count, path.stat().st_size / 1e6
+        last = (out / "logs" / "recorder.log").read_text().strip().splitlines()[-1]
+        row["recorder_cpu_s"] = float(last.rsplit("; ", 1)[1].split()[0])  # "; 1.23 s CPU"
     return row
 
 
@@ -96,7 +99,12 @@ def main() -> int:
                 rows.append(row)
                 if record:
                     last = out / "recording.mcap"
-                extra = f", {row['messages']} messages, {row['mb']:.2f} MB" if record else ""
+                extra = (
+                    f", {row['messages']} messages, {row['mb']:.2f} MB, recorder process "
+                    f"{row['recorder_cpu_s']:.2f} s CPU"
+                    if record
+                    else ""
+                )
                 side = "recorded" if record else "plain   "
                 print(
                     f"pair {i} {side}: {row['rate']:7.1f} ticks/s, {row['cpu_s']:6.2f} s CPU"

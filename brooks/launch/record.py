@@ -254,7 +254,8 @@ def main(
         dropped = ", ".join(f"{k} {v}" for k, v in sorted(writer.dropped.items()))
         print(
             f"brooks record: wrote {out}: {writer.progress()}"
-            + (f" ({dropped})" if dropped else ""),
+            + (f" ({dropped})" if dropped else "")
+            + f"; {time.process_time():.2f} s CPU",  # this process, start-up included
             file=sys.stderr,
             flush=True,
         )
