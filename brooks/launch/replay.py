@@ -14,8 +14,10 @@ as they do live.
   answers each tick k of a robot on ``<ns>/<robot>/<ack>`` (``--ack``, default ``map/pose``)
   with a message of tick k. The replay waits until every recorded robot's consumer is live
   (``--wait`` s), then publishes tick k+1 only once each live consumer has answered tick k,
-  or ``--lockstep-timeout`` s passed (counted as late; exit 1 if any was). The ack keys are
-  not replayed: the consumer makes them afresh.
+  or ``--lockstep-timeout`` s passed (counted as late; exit 1 if any was). The consumer's own
+  keys are not replayed, since it makes them afresh: those in the ack's folder (``*/map/**``
+  for ``map/pose``: the recorded mapper's points and lines too), or the ack key alone when it
+  has no folder.
 
 Every payload is checked with the codec before it goes out (a file written by another tool
 may hold anything): one that does not decode, or is not its channel's message class, is counted
@@ -65,6 +67,13 @@ def tick_of(msg) -> tuple[int, int, str] | None:
     if type(msg).__name__ not in SIM_TYPES:
         return None
     return msg.epoch, msg.tick, getattr(msg, "robot", "")
+
+
+def consumer_keys(namespace: str, ack: str) -> str:
+    """The keys a lock-step replay leaves to its consumer: the ack's folder under every robot
+    (``<ns>/*/map/**`` for ``map/pose``), or ``<ns>/*/<ack>`` for an ack without one."""
+    folder, slash, _ = ack.rpartition("/")
+    return f"{namespace}/*/{folder}/**" if slash else f"{namespace}/*/{ack}"
 
 
 def chosen(key: str, namespace: str, patterns: list[str], skip: list[str]) -> bool:
@@ -251,7 +260,7 @@ def main(
         return 1
     keys = cfg.keys
     patterns = parse_keys(args.keys, cfg.namespace)
-    skip = [f"{cfg.namespace}/*/{args.ack}"] if args.lockstep else []
+    skip = [consumer_keys(cfg.namespace, args.ack)] if args.lockstep else []
     t0 = time.monotonic()
     with session:
         served = [] if args.no_serve else serve_replies(session, keys, rec)
@@ -330,8 +339,8 @@ def cli(argv: list[str]) -> int:
     parser.add_argument(
         "--ack",
         default="map/pose",
-        help="lock-step: the key (under <ns>/<robot>/) on which "
-        "the consumer answers each tick (default map/pose)",
+        help="lock-step: the key (under <ns>/<robot>/) on which the consumer answers each tick "
+        "(default map/pose); the keys in its folder (map/**) are not replayed",
     )
     parser.add_argument(
         "--consumer",
@@ -363,6 +372,7 @@ def cli(argv: list[str]) -> int:
     try:
         parse_keys(args.keys, cfg.namespace)
         zenoh.KeyExpr(f"{cfg.namespace}/*/{args.ack}")
+        zenoh.KeyExpr(consumer_keys(cfg.namespace, args.ack))
     except ValueError as exc:
         parser.error(str(exc))
     except zenoh.ZError as exc:

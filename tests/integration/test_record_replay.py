@@ -1,10 +1,11 @@
 """Record and replay end to end: real processes over real Zenoh routers on loopback.
 
-A lock-step ``brooks run --record`` writes an MCAP file; ``brooks replay --lockstep`` puts its
-sensor messages back onto a fresh router, where a fresh mapper maps them while a second
-``brooks record`` takes down what that mapper publishes. The replayed mapper's map (every
-``map/points`` batch, every ``map/lines`` and ``map/pose`` payload, and its final snapshot) must
-be the live run's, byte for byte.
+A lock-step ``brooks run --record`` writes an MCAP file; ``brooks replay --lockstep`` puts it
+back onto a fresh router (all but the recorded mapper's own ``map/**``), where a fresh mapper
+maps it while a second ``brooks record`` takes down what that mapper publishes. The replayed
+mapper's map (every ``map/points`` batch and ``map/pose``, and its final snapshot) must be the
+live run's, byte for byte. A timed replay feeds ``brooks run``'s recorder and metrics, and
+``brooks up --record`` records a locked stack.
 """
 
 from __future__ import annotations
@@ -78,9 +79,7 @@ def test_replay_into_a_fresh_mapper_gives_the_live_map_bit_for_bit(
     replay = brooks(
         "replay",
         str(live / "recording.mcap"),
-        "--lockstep",
-        "--keys",
-        "*/odom,*/sonar",
+        "--lockstep",  # every recorded key but the mapper's own (map/**)
         *router.bus.to_args(),
         timeout=90,
     )

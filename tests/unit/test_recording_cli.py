@@ -125,6 +125,15 @@ def test_replay_cuts_ticks_at_the_simulators_messages(tmp_path):
     assert replay.recorded_robots(rec) == ["r0"]
 
 
+def test_a_lockstep_replay_leaves_the_consumers_keys_to_it():
+    assert replay.consumer_keys("ns", "map/pose") == "ns/*/map/**"
+    assert replay.consumer_keys("ns", "done") == "ns/*/done"
+    skip = [replay.consumer_keys("ns", "map/pose")]
+    assert not replay.chosen("r0/map/points", "ns", ["ns/**"], skip)
+    assert replay.chosen("r0/odom", "ns", ["ns/**"], skip)
+    assert not replay.chosen("r0/odom", "ns", ["ns/r1/**"], [])
+
+
 def test_unclobbered_names_a_new_file_beside_the_first(tmp_path):
     first = tmp_path / "run.mcap"
     assert record.unclobbered(first) == first
