@@ -4,6 +4,11 @@
 - ``map_line_coverage``: share of true wall length lying within ``dist`` m of an extracted line
   that is within ``angle`` rad of parallel to it.
 - ``map_line_false_frac``: share of extracted line length that matches no true wall the same way.
+- ``map_wall_seen_frac``: share of true wall length the map's points reach at all (``SEEN`` points
+  within ``dist`` m of the wall and of the spot along it): what the robot's path showed the
+  sonar, so an upper bound of the coverage any line extraction of these points can reach.
+- ``map_line_coverage_seen``: coverage of that seen wall length alone (extraction, not
+  exploration).
 
 Lengths are measured by sampling every segment each ``step`` m.
 """
@@ -17,6 +22,7 @@ import numpy as np
 DIST = 0.1  # m
 ANGLE = math.radians(5.0)  # rad
 STEP = 0.02  # m
+SEEN = 3  # map points near a stretch of wall that make it "seen"
 
 
 def _segments(a) -> np.ndarray:
@@ -42,6 +48,44 @@ def point_segment_distance(xy, segs, chunk: int = 20000) -> np.ndarray:
     return out
 
 
+def _nearest(pts: np.ndarray, segs: np.ndarray, chunk: int = 20000):
+    """Each point's nearest segment (N,), its distance (N,) m and position along it (N,) m."""
+    a, ab = segs[:, :2], segs[:, 2:] - segs[:, :2]
+    ll = np.maximum((ab * ab).sum(axis=1), 1e-12)
+    k, d, s = (np.empty(len(pts), dtype=int), np.empty(len(pts)), np.empty(len(pts)))
+    for c in range(0, len(pts), chunk):
+        p = pts[c : c + chunk, None, :]
+        u = np.clip(((p - a) * ab).sum(axis=2) / ll, 0.0, 1.0)
+        dist = np.sqrt(((p - (a + u[..., None] * ab)) ** 2).sum(axis=2))
+        best = dist.argmin(axis=1)
+        rows = np.arange(len(best))
+        k[c : c + chunk], d[c : c + chunk] = best, dist[rows, best]
+        s[c : c + chunk] = u[rows, best] * np.sqrt(ll[best])
+    return k, d, s
+
+
+def seen_samples(xy, walls, dist: float = DIST, step: float = STEP, seen: int = SEEN):
+    """Samples along ``walls`` (M, 4) every ``step`` m: a mask of those with at least ``seen``
+    of the points ``xy`` (N, 2) within ``dist`` m of the wall and of the sample along it, the
+    samples' wall index and their length (the order of ``_samples``)."""
+    pts, seg, w = _samples(walls, step)
+    mask = np.zeros(len(pts), dtype=bool)
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+    if not len(xy) or not len(walls):
+        return mask, seg, w
+    k, d, s = _nearest(xy, walls)
+    near = d <= dist
+    start = walls[seg, :2]
+    along = np.hypot(pts[:, 0] - start[:, 0], pts[:, 1] - start[:, 1])
+    for j in np.unique(seg):
+        sj = np.sort(s[near & (k == j)])
+        rows = np.flatnonzero(seg == j)
+        lo = np.searchsorted(sj, along[rows] - dist)
+        hi = np.searchsorted(sj, along[rows] + dist, side="right")
+        mask[rows] = hi - lo >= seen
+    return mask, seg, w
+
+
 def _samples(segs: np.ndarray, step: float):
     """Points along each segment (one per ``step``), their segment index and their length, m."""
     lengths = np.hypot(segs[:, 2] - segs[:, 0], segs[:, 3] - segs[:, 1])
@@ -53,15 +97,12 @@ def _samples(segs: np.ndarray, step: float):
     return pts, seg, (lengths / counts)[seg]
 
 
-def _matched_length(
-    src: np.ndarray, ref: np.ndarray, dist: float, angle: float, step: float
-) -> tuple[float, float]:
-    """(length of ``src`` within dist and angle of some ``ref`` segment, total src length)."""
-    if not len(src):
-        return 0.0, 0.0
+def _matched(src: np.ndarray, ref: np.ndarray, dist: float, angle: float, step: float):
+    """Samples of ``src`` (``_samples``): whether each lies within dist and angle of some
+    ``ref`` segment, and each one's length."""
     pts, seg, w = _samples(src, step)
     if not len(ref):
-        return 0.0, float(w.sum())
+        return np.zeros(len(pts), dtype=bool), w
     ds = src[:, 2:] - src[:, :2]
     dr = ref[:, 2:] - ref[:, :2]
     ns = np.hypot(ds[:, 0], ds[:, 1])
@@ -76,6 +117,16 @@ def _matched_length(
         u = np.clip(((p - a) * ab).sum(axis=2) / ll, 0.0, 1.0)
         d = np.sqrt(((p - (a + u[..., None] * ab)) ** 2).sum(axis=2))  # (n, R)
         matched[s : s + 20000] = ((d <= dist) & parallel[seg[s : s + 20000]]).any(axis=1)
+    return matched, w
+
+
+def _matched_length(
+    src: np.ndarray, ref: np.ndarray, dist: float, angle: float, step: float
+) -> tuple[float, float]:
+    """(length of ``src`` within dist and angle of some ``ref`` segment, total src length)."""
+    if not len(src):
+        return 0.0, 0.0
+    matched, w = _matched(src, ref, dist, angle, step)
     return float(w[matched].sum()), float(w.sum())
 
 
@@ -89,7 +140,12 @@ def map_metrics(
     pts = np.asarray(xy, dtype=float).reshape(-1, 2)
     lines, walls = _segments(lines), _segments(walls)
     err = point_segment_distance(pts, walls)
-    covered, wall_len = _matched_length(walls, lines, dist, angle, step)
+    if len(walls):
+        hit, w = _matched(walls, lines, dist, angle, step)
+        seen = seen_samples(pts, walls, dist, step)[0]
+    else:
+        hit = seen = w = np.zeros(0)
+    covered, wall_len, seen_len = float(w[hit].sum()), float(w.sum()), float(w[seen].sum())
     good, line_len = _matched_length(lines, walls, dist, angle, step)
     return {
         "map_points": int(len(pts)),
@@ -98,4 +154,6 @@ def map_metrics(
         "map_lines": int(len(lines)),
         "map_line_coverage": covered / wall_len if wall_len else 0.0,
         "map_line_false_frac": (line_len - good) / line_len if line_len else 0.0,
+        "map_wall_seen_frac": seen_len / wall_len if wall_len else 0.0,
+        "map_line_coverage_seen": float(w[hit & seen].sum()) / seen_len if seen_len else 0.0,
     }

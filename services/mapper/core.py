@@ -47,6 +47,15 @@ MAX_WAITING = 1000
 """Sweeps kept waiting for odometry at most (the oldest goes first): 16 ranges each, < 1 MB."""
 
 
+STILL_M = 0.002
+"""m: a used sweep needs the dead-reckoned pose to have moved this far (or turned ``STILL_RAD``)
+since the last used one. A robot standing still sees the same walls again, and its sonar noise
+(0.01 m) made new points of every echo of every sweep for ever; its encoders do not move, so
+its dead-reckoned pose stays exactly put. The bound is far below the slowest drive (wander's
+0.05 m/s moves 0.01 m per used sweep), so a moving robot maps as before."""
+STILL_RAD = math.radians(0.2)
+"""rad, the turn that also makes a sweep new (see ``STILL_M``)."""
+
 GRID_CONE_DEG = 30.0
 """degrees, the default beam width of the grid's sonar model (``--grid-cone``)."""
 
@@ -118,6 +127,8 @@ class Mapper:
         self.resets = 0  # runs ended by a new epoch
         self.reloaded = 0  # points read back from the store
         self._sweeps = 0  # sonar sweeps seen
+        self.still = 0  # sweeps skipped because the robot had not moved since the last used one
+        self._used_pose: tuple[float, float, float] | None = None  # pose of the last used sweep
         self._poses: dict[int, tuple[float, float, float]] = {}
         self._sonar: dict[int, Sonar] = {}
         self._swept: dict[int, None] = {}  # ticks whose sweep is mapped (ordered, recent)
@@ -217,6 +228,7 @@ class Mapper:
         self._poses.clear()
         self._sonar.clear()
         self._swept.clear()
+        self._used_pose = None
         self._lines_tick = -(10**9)
         with self.lock:
             self.mapped = -1
@@ -281,9 +293,20 @@ class Mapper:
             with self.lock:
                 self.mapped = max(self.mapped, sonar.tick)
 
+    def _moved(self, pose) -> bool:
+        """Whether ``pose`` is far enough from the last used sweep's to map (``STILL_M``)."""
+        last = self._used_pose
+        if last is None:
+            return True
+        turn = abs((pose[2] - last[2] + math.pi) % (2 * math.pi) - math.pi)
+        return math.hypot(pose[0] - last[0], pose[1] - last[1]) >= STILL_M or turn >= STILL_RAD
+
     def _map_sweep(self, sonar: Sonar, pose) -> list[MapPoints]:
         self._sweeps += 1
         if (self._sweeps - 1) % self.opt.every:
+            return []
+        if not self._moved(pose):  # standing still: the same view again adds nothing
+            self.still += 1
             return []
         if self.gridpts is None:
             i = self.info
@@ -292,6 +315,7 @@ class Mapper:
             )
         else:
             world, idx = self.gridpts.add(pose, sonar.ranges)
+        self._used_pose = pose
         keep = self._inside(world)
         batches = self.batcher.push(world[keep], idx[keep])
         out = []

@@ -14,7 +14,11 @@ merged with an earlier one that is parallel (``merge_angle``), collinear (within
 overlapping or nearly touching (``gap``). A new piece must also hold ``min_density`` points per
 metre and ``contrast`` times what the pool's points would put in its band if they were spread
 evenly over their bounding box, and sparse tails are trimmed, so that scattered outliers do not
-line up into walls. Every distance is m, angles rad.
+line up into walls. Hypotheses score as a ridge: points within ``tol`` minus half of those within
+``2 tol``, so a chord through a smear scores low. Every line that appeared, grew or merged is then
+checked against all the map's points (support.py: its longest run of bins dense and in contrast
+with their flanks, refit to those points; ``local`` is that contrast, 0 turns the check off), at
+the next extraction or when the lines are read. Every distance is m, angles rad.
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from brooks.services.mapper.support import lines_through, supported_points, trim_sparse
 
 
 @dataclass
@@ -41,6 +46,7 @@ class Line:
     dy: float = 0.0
     t0: float = 0.0  # extent along the direction from the centroid, m
     t1: float = 0.0
+    checked: bool = False  # support checked since it last changed (support.py)
 
     @classmethod
     def from_points(cls, pts: np.ndarray) -> Line:
@@ -52,6 +58,7 @@ class Line:
     def absorb(self, pts: np.ndarray) -> None:
         """Add points to the moments, refit, and stretch the extent to cover them."""
         ends = self.endpoints() if self.n else None
+        self.checked = False
         x, y = pts[:, 0], pts[:, 1]
         self.n += len(pts)
         self.sx += float(x.sum())
@@ -70,6 +77,7 @@ class Line:
     def merge(self, other: Line) -> None:
         """Take over another line's points and extent."""
         ends = np.vstack((self.endpoints().reshape(2, 2), other.endpoints().reshape(2, 2)))
+        self.checked = False
         for f in ("n", "sx", "sy", "sxx", "sxy", "syy"):
             setattr(self, f, getattr(self, f) + getattr(other, f))
         self._fit()
@@ -106,17 +114,8 @@ class Line:
         return self.t1 - self.t0
 
 
-def _lines_through(p: np.ndarray, q: np.ndarray):
-    """Unit normals (H, 2) and offsets (H,) of the lines through point pairs (H, 2)."""
-    d = q - p
-    norm = np.hypot(d[:, 0], d[:, 1])
-    norm[norm == 0] = 1.0
-    nrm = np.column_stack((-d[:, 1], d[:, 0])) / norm[:, None]
-    return nrm, (nrm * p).sum(axis=1)
-
-
-TRIM_WINDOW = 4
-"""Points in the sliding window that decides whether a line's end is dense enough to keep."""
+REFITS = 2
+"""Extra refits of a checked line to its supporting points (each re-selects them)."""
 
 
 class LineMap:
@@ -127,7 +126,7 @@ class LineMap:
         tol: float = 0.05,
         gap: float = 0.5,
         min_points: int = 12,
-        min_length: float = 0.3,
+        min_length: float = 0.5,
         merge_angle: float = math.radians(5.0),
         reach: float = 1.0,
         hypotheses: int = 64,
@@ -138,6 +137,8 @@ class LineMap:
         grow: float = 0.05,
         pool_max: int = 20000,
         seed: int = 0,
+        local: float = 3.0,
+        per_bin: float = 2.0,
     ):
         self.tol, self.gap, self.min_points, self.min_length = tol, gap, min_points, min_length
         self.merge_angle, self.reach, self.hypotheses, self.sample = (
@@ -147,7 +148,7 @@ class LineMap:
             sample,
         )
         self.trigger, self.min_density, self.contrast = trigger, min_density, contrast
-        self.grow, self.pool_max = grow, pool_max
+        self.grow, self.pool_max, self.local, self.per_bin = grow, pool_max, local, per_bin
         self.rng = np.random.default_rng(seed)
         self.lines: list[Line] = []
         self._xy = np.empty((1024, 2))
@@ -163,6 +164,10 @@ class LineMap:
 
     def segments(self) -> np.ndarray:
         """The lines as (L, 4) ``[x1, y1, x2, y2]`` rows, m."""
+        if self.local > 0:  # lines that grew since their last check are checked first
+            for _ in range(3):  # a check can merge lines, and a merged line is checked again
+                if all(ln.checked for ln in self.lines) or not self._check():
+                    break
         rows = [ln.endpoints() for ln in self.lines if ln.length >= self.min_length]
         return np.array(rows).reshape(-1, 4)
 
@@ -231,7 +236,54 @@ class LineMap:
         return pts[~hit], bool(len(touched))
 
     def _extract(self) -> bool:
-        """RANSAC rounds over the pool until a few rounds find nothing."""
+        """RANSAC rounds over the pool until a few rounds find nothing, then the support check
+        of every line that changed."""
+        found = self._rounds()
+        return (self.local > 0 and self._check()) or found
+
+    def _check(self) -> bool:
+        """Cut each changed line to the run its points support, refit (support.py); drop
+        the unsupported. Returns True if any line changed."""
+        changed, kept = False, []
+        for ln in self.lines:
+            if ln.checked:
+                kept.append(ln)
+                continue
+            changed = True
+            fit = self._supported(ln)
+            for _ in range(REFITS):  # refit to the ridge's own points until it settles
+                if fit is None:
+                    break
+                again = self._supported(fit)
+                fit, settled = again, again is not None and again.n == fit.n
+                if settled:
+                    break
+            if fit is not None:
+                fit.checked = True
+                kept.append(fit)
+        self.lines = []
+        for ln in kept:
+            self.lines.append(ln)
+            self._merge_pass([ln])
+        return changed
+
+    def _supported(self, ln: Line) -> Line | None:
+        """The line refit to the points that support it (support.py), or None."""
+        pts = supported_points(
+            self.xy,
+            (ln.cx, ln.cy),
+            (ln.dx, ln.dy),
+            ln.t0,
+            ln.t1,
+            self.tol,
+            per_bin=self.per_bin,
+            contrast=self.local,
+            min_length=self.min_length,
+        )
+        return Line.from_points(pts) if len(pts) >= self.min_points else None
+
+    def _rounds(self) -> bool:
+        """The RANSAC rounds of ``_extract``; True if they found a line."""
         found, failures = False, 0
         while len(self._pool) >= self.min_points and failures < 3:
             new = self._round()
@@ -261,8 +313,9 @@ class LineMap:
         valid = near[np.arange(h), pick]
         if not valid.any():
             return []
-        nrm, off = _lines_through(p[valid], sub[pick[valid]])
-        score = (np.abs(sub @ nrm.T - off[None, :]) < self.tol).sum(axis=0)
+        nrm, off = lines_through(p[valid], sub[pick[valid]])
+        dist = np.abs(sub @ nrm.T - off[None, :])  # a ridge, not a smear: count band - flank / 2
+        score = (dist < self.tol).sum(axis=0) - 0.5 * (dist < 2 * self.tol).sum(axis=0)
         k = int(score.argmax())
         inl = np.abs(pool @ nrm[k] - off[k]) < self.tol
         if inl.sum() < self.min_points:
@@ -282,7 +335,7 @@ class LineMap:
         taken = np.zeros(len(pool), dtype=bool)
         lines = []
         for piece, tp in zip(np.split(idx, breaks), np.split(t, breaks), strict=True):
-            keep = self._trim(tp, density)
+            keep = trim_sparse(tp, density, self.min_points)
             length = float(tp[keep].max() - tp[keep].min()) if len(keep) else 0.0
             if (
                 len(keep) >= self.min_points
@@ -294,18 +347,6 @@ class LineMap:
                 taken[piece] = True
         self._pool = pool[~taken]
         return lines
-
-    def _trim(self, t: np.ndarray, density: float) -> np.ndarray:
-        """Indices into sorted ``t`` (m) without the sparse tails: from the first to the last
-        window of ``TRIM_WINDOW`` points dense to at least ``density`` per m."""
-        m = TRIM_WINDOW
-        if len(t) < max(m, self.min_points):
-            return np.arange(0)
-        span = t[m - 1 :] - t[: len(t) - m + 1]
-        dense = np.flatnonzero(span * density <= m - 1)
-        if not len(dense):
-            return np.arange(0)
-        return np.arange(dense[0], dense[-1] + m)
 
     def _merge_pass(self, changed: list[Line]) -> None:
         """Merge each changed line with any parallel, collinear, overlapping line."""
@@ -328,9 +369,9 @@ class LineMap:
         eb = b.endpoints().reshape(2, 2)
         ea = a.endpoints().reshape(2, 2)
         rel_b = eb - (a.cx, a.cy)
-        if np.abs(rel_b[:, 0] * a.dy - rel_b[:, 1] * a.dx).max() > 2 * self.tol:
+        if np.abs(rel_b[:, 0] * a.dy - rel_b[:, 1] * a.dx).max() > self.tol:
             rel_a = ea - (b.cx, b.cy)
-            if np.abs(rel_a[:, 0] * b.dy - rel_a[:, 1] * b.dx).max() > 2 * self.tol:
+            if np.abs(rel_a[:, 0] * b.dy - rel_a[:, 1] * b.dx).max() > self.tol:
                 return False
         tb = a.along(eb)
         return tb.max() >= a.t0 - self.gap and tb.min() <= a.t1 + self.gap

@@ -78,7 +78,8 @@ class MapperNode:
         refused = ", ".join(f"{k} {v}" for k, v in sorted(mp.refused.items())) or "-"
         return (
             f"{len(mp.lines.xy)} points ({mp.reloaded} reloaded), {len(mp.lines.lines)} lines, "
-            f"{mp.seq} batches, {mp.unpaired} unpaired sweeps, {rejected} rejected messages "
+            f"{mp.seq} batches, {mp.unpaired} unpaired sweeps, {mp.still} sweeps skipped standing "
+            f"still, {rejected} rejected messages "
             f"({refused}), {mp.outside} points outside the world, {mp.gate.epochs} runs, "
             f"{mp.resyncs} encoder re-anchorings, {grid_text}"
             + ("" if store is None else f", {store.written} batches stored")

@@ -2,6 +2,7 @@
 
 import math
 
+import numpy as np
 import pytest
 from brooks.services.mapper.core import PAIR_WINDOW, Mapper, MapperOptions
 
@@ -146,3 +147,21 @@ def test_snapshot_tick_is_the_last_sweep_in_the_map():
     assert mp.snapshot().tick == 0  # tick 1's sweep not mapped yet
     mp.on_sonar(sonar(1))
     assert mp.snapshot().tick == 1
+
+
+def test_standing_still_adds_no_points():
+    """The same pose sweep after sweep (the encoders do not move) with noisy ranges: the first
+    sweep maps, the rest are skipped (counted in ``still``); moving again maps again."""
+    rng = np.random.default_rng(3)
+    for grid in (False, True):
+        mp = Mapper(info(), MapperOptions(batch=3, every=1, grid=grid))
+        points = []
+        for k in range(60):
+            d = np.array(sonar(k).ranges)
+            d = np.where(d < 5.0, d + rng.normal(0, 0.01, 16), d)  # the cone sonar's noise
+            noisy = Sonar("r0", k, k * 0.1, d.tolist(), 5.0)
+            out = mp.on_odom(odom(k, 0.0 if k < 50 else 0.05 * (k - 49))) + mp.on_sonar(noisy)
+            points.append(sum(len(m.xy) // 2 for m in out if isinstance(m, MapPoints)))
+        assert mp.still == 49, grid  # sweeps 1..49 at the first sweep's pose
+        assert sum(points[1:50]) == 0, grid
+        assert sum(points[50:]) > 0, grid
