@@ -8,7 +8,7 @@
 
 Imports inside functions and ``importlib.import_module("...")`` with a literal count too. Also:
 one installed import name (``brooks``), every package folder listed in pyproject.toml, and the
-docstring coverage of public functions and classes.
+docstring coverage of public functions and classes, and one basename per test module.
 """
 
 from __future__ import annotations
@@ -159,3 +159,13 @@ def test_every_module_says_what_it_is():
         if p.name != "__init__.py" and not ast.get_docstring(ast.parse(p.read_text()))
     ]
     assert not bare, f"modules without a docstring: {bare}"
+
+
+def test_test_modules_have_unique_basenames():
+    """pytest (rootdir imports, no __init__.py) refuses two test modules of one basename and stops
+    the whole run at collection: tests/unit/test_x.py beside tests/integration/test_x.py."""
+    seen: dict[str, list[str]] = {}
+    for p in sorted((ROOT / "tests").rglob("test_*.py")):
+        seen.setdefault(p.name, []).append(str(p.relative_to(ROOT)))
+    twice = {name: paths for name, paths in seen.items() if len(paths) > 1}
+    assert not twice, f"test modules sharing a basename: {twice}"
