@@ -114,6 +114,10 @@ class Line:
         return self.t1 - self.t0
 
 
+CHECK_EVERY = 10
+"""Calls of ``add`` (sweeps, in the mapper) between support checks of the lines that grew; a
+count of calls, not a clock or a read, so a lock-step run gives the same lines every time."""
+
 REFITS = 2
 """Extra refits of a checked line to its supporting points (each re-selects them)."""
 
@@ -156,6 +160,7 @@ class LineMap:
         self._pool = np.empty((0, 2))
         self._fresh: list[np.ndarray] = []  # pool points not yet stacked onto _pool
         self._pool_new = 0
+        self._adds = 0  # calls of add (every CHECK_EVERY-th checks the lines that changed)
 
     @property
     def xy(self) -> np.ndarray:
@@ -164,10 +169,6 @@ class LineMap:
 
     def segments(self) -> np.ndarray:
         """The lines as (L, 4) ``[x1, y1, x2, y2]`` rows, m."""
-        if self.local > 0:  # lines that grew since their last check are checked first
-            for _ in range(3):  # a check can merge lines, and a merged line is checked again
-                if all(ln.checked for ln in self.lines) or not self._check():
-                    break
         rows = [ln.endpoints() for ln in self.lines if ln.length >= self.min_length]
         return np.array(rows).reshape(-1, 4)
 
@@ -193,6 +194,12 @@ class LineMap:
             self._fresh, self._pool_new = [], 0
             if len(self._pool) >= self.min_points:
                 changed |= self._extract()
+        self._adds += 1
+        if self.local > 0 and (extract or self._adds % CHECK_EVERY == 0):
+            for _ in range(3):  # a check can merge lines, and a merged line is checked again
+                if all(ln.checked for ln in self.lines) or not self._check():
+                    break
+                changed = True
         return changed
 
     def _store(self, pts: np.ndarray) -> None:

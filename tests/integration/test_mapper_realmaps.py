@@ -28,9 +28,9 @@ TICKS = 1500
 """Ticks per map here (150 s of robot time)."""
 
 # map: (false share at most, coverage of the seen walls at least) after TICKS ticks. Measured
-# (docs/mapper.md, "Real buildings"): false 0.413, 0.401, 0.415 and seen coverage 0.533, 0.768,
-# 0.722; the extraction before this check measured false 0.745, 0.557, 0.655 (it fails the
-# false bound on every map) and seen coverage 0.675, 0.718, 0.885.
+# (docs/mapper.md, "Real buildings"): false 0.415, 0.382, 0.467 and seen coverage 0.579, 0.768,
+# 0.685; the extraction before the support check measured false 0.745, 0.557, 0.655 (it fails
+# the false bound on every map) and seen coverage 0.675, 0.718, 0.885.
 BOUNDS = {
     "ActivMediaLab.map": (0.5, 0.45),
     "office.map": (0.5, 0.45),
