@@ -20,7 +20,8 @@ from pathlib import Path
 
 from brooks import bus, node
 from brooks.behaviour import registered
-from brooks.keys import DEFAULT_NAMESPACE, check_namespace
+from brooks.keys import check_namespace
+from brooks.launch.preflight import busy_port_message, later_commands_hint, taken_ports
 from brooks.launch.ready import resume_when_ready
 from brooks.launch.record import check_output
 from brooks.launch.supervisor import Supervisor
@@ -32,7 +33,6 @@ from brooks.launch.table import (
     check_params,
     spec_params,
 )
-from brooks.logs import clip
 from brooks.mapfile import MapError, load_map
 
 log = logging.getLogger("brooks.up")
@@ -84,6 +84,12 @@ def main(
         log.info("embedded Zenoh router on tcp/127.0.0.1:%d", port)
     stack = build_table(opts)
     table = select_services(stack, services)
+    taken = taken_ports(opts, table)
+    if taken:
+        print(f"brooks up: {taken}", file=sys.stderr, flush=True)
+        if router is not None:
+            router.close()
+        return 1
     sup = Supervisor(client, table, log_dir, host=host, stack=stack)
     if stop is not None:
         threading.Thread(target=lambda: (stop.wait(), sup.stop.set()), daemon=True).start()
@@ -176,43 +182,6 @@ def stack_credentials(args, parser, embedded: bool) -> str | None:
             f"host made (brooks credentials DIR), or pass --insecure for an open router"
         )
     return folder
-
-
-def busy_port_message(port: int, exc: Exception) -> str:
-    """One line for a router that could not listen on ``port``: which port, and the flag."""
-    if "in use" in str(exc):
-        why = "is already in use (another `brooks up`, or zenohd?)"
-    else:
-        why = f"cannot be listened on ({clip(exc, 120)})"
-    return f"brooks up: port {port} on 127.0.0.1 {why}; choose another with --port PORT"
-
-
-def later_commands_hint(client: bus.BusConfig, port: int | None) -> str:
-    """The flags every later ``brooks ps|kill|start|...`` needs to reach this stack ("" when
-    the defaults do). ``port``: the embedded router's, None when joining ``client.connect``."""
-    need, short = [], []
-    if port is None:
-        need = [f"--connect {e}" for e in client.connect]
-        short = list(need)
-    elif port != bus.DEFAULT_PORT:
-        need = [f"--connect tcp/127.0.0.1:{port} (or --port {port})"]
-        short = [f"--port {port}"]
-    if client.namespace != DEFAULT_NAMESPACE:
-        need.append(f"--namespace {client.namespace}")
-        short.append(f"--namespace {client.namespace}")
-    extra = []
-    if client.credentials and client.credentials != str(bus.auth.default_dir(client.namespace)):
-        extra.append(f"--credentials {client.credentials}")
-    if client.tls_root_ca:
-        extra.append(f"--tls-root-ca {client.tls_root_ca}")
-    need += extra
-    short += extra
-    if not need:
-        return ""
-    return (
-        f"Other brooks commands need {' '.join(need)} to reach this stack, "
-        f"e.g. brooks ps {' '.join(short)}"
-    )
 
 
 def add_stack_args(parser: argparse.ArgumentParser) -> None:

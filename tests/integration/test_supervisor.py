@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import signal
+import socket
 import subprocess
 import sys
 import threading
@@ -22,6 +23,7 @@ from brooks.codec import decode, encode
 from brooks.launch.supervisor import Supervisor
 from brooks.launch.table import ServiceSpec
 from brooks.messages import SupervisorReply, SupervisorRequest, Truth
+from brooks.procs import free_port
 
 Stack = UpStack
 
@@ -164,6 +166,23 @@ def test_bad_arguments_exit_2(tmp_path):
         )
         assert out.returncode == 2, (args, out.stderr)
         assert "error" in out.stderr
+
+
+def test_a_taken_web_port_exits_1_before_anything_starts(tmp_path):
+    """brooks up --foxglove on a port something listens on: one line naming the port and its
+    flag, exit 1, and no service started (not a bridge restarted for ever)."""
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        args = ["up", "--insecure", "--no-viewer", "--port", str(free_port())]
+        args += ["--foxglove", str(port), "--log-dir", str(tmp_path / "logs")]
+        out = subprocess.run(
+            [sys.executable, "-m", "brooks", *args], capture_output=True, text=True, timeout=60
+        )
+    assert out.returncode == 1, out.stderr
+    assert f"port {port} on 127.0.0.1 for the Foxglove bridge is not free" in out.stderr
+    assert not list((tmp_path / "logs").glob("*.log")), "a service was started"
 
 
 # --- issue 9: a supervisor that never falls over a request --------------------------------------
