@@ -52,6 +52,10 @@ def test_feed_joining_late_gets_world_info_and_the_whole_map(router, services, c
     services.start("sim", "sim", "--map", "arena", "--seed", "2")
     services.start("mapper", "mapper", "--robot", "r0")
     keys = router.keys
+    # the robot drives (cruise): standing still, the mapper skips every sweep after the first
+    # (docs/mapper.md), and one sweep puts no point in the occupancy grid
+    services.start("cruise", "behaviour", "cruise")
+    services.start("arbiter", "arbiter")
 
     def snapshot_points():
         replies = bus.request(
