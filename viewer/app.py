@@ -30,6 +30,10 @@ from brooks import bus, node
 
 log = logging.getLogger("brooks.viewer")
 
+PANEL_REFRESH = 0.5
+"""s (wall): the panel is redrawn at least this often, with nothing new, so the ages it shows
+("stale 3.2 s") and the removed rows' countdown move on while the stack is silent."""
+
 
 @dataclass
 class ViewerOptions:
@@ -107,12 +111,16 @@ class Viewer:
         period = 1.0 / max(self.options.rate, 0.1)
         follow_period = 1.0 / max(self.options.follow_rate, 0.1)
         next_t, next_follow, version = time.monotonic(), 0.0, -1
+        next_panel = 0.0
         while not stop.is_set():
             snap = self.state.snapshot()
-            if snap.version != version:
+            changed = snap.version != version
+            if changed or time.monotonic() >= next_panel:  # ages ("stale 3.2 s") move on
                 version = snap.version
+                next_panel = time.monotonic() + PANEL_REFRESH
                 try:
-                    self.scene.update(snap)
+                    if changed:
+                        self.scene.update(snap)
                     self.panel.update(snap)
                 except Exception:  # a drawing bug must not take the dashboard down
                     self.render_failures += 1

@@ -22,7 +22,7 @@ import viser
 from brooks.viewer.actions import Actions
 from brooks.viewer.gate import Gate
 from brooks.viewer.scene import LAYERS, Scene
-from brooks.viewer.state import MAX_BEHAVIOURS, Snapshot
+from brooks.viewer.state import MAX_BEHAVIOURS, Snapshot, own_services
 from brooks.viewer.text import behaviour_text, clock_text, health_text
 
 from brooks.behaviour import registered
@@ -234,7 +234,7 @@ class Panel:
         r = snap.robots.get(self.robot_dd.value)
         self._set(self.clock_md, clock_text(snap))
         self._set(self.health_md, health_text(snap))
-        self._set(self.behaviour_md, behaviour_text(r, snap.clock))
+        self._set(self.behaviour_md, behaviour_text(r, snap.clock, snap.now))
         if r is not None:
             self._behaviour_controls(control_names(r, snap))
         now = time.monotonic()
@@ -273,19 +273,11 @@ class Panel:
 
 
 def control_names(r, snap: Snapshot) -> list[str]:
-    """The behaviours to offer buttons for on robot ``r``: those the arbiter lists, and the
-    supervisor's behaviour services for this robot (so a killed one keeps its start button
-    after a reset); at most MAX_BEHAVIOURS, sorted."""
-    names = set(r.behaviours)
-    robots = set(snap.robots)
-    for s in snap.services or []:
-        if s.kind != "behaviour":
-            continue
-        base, _, suffix = s.name.rpartition(".")
-        if r.robot != "r0" and base and suffix == r.robot:
-            names.add(base)
-        elif r.robot == "r0" and not (base and suffix in robots):
-            names.add(s.name)
+    """The behaviours to offer buttons for on robot ``r``: the arbiter's rows that still exist
+    (not marked removed), and the supervisor's behaviour services for this robot (so a killed
+    one keeps its start button after a reset); at most MAX_BEHAVIOURS, sorted."""
+    names = {n for n, b in r.behaviours.items() if b.get("removed") is None}
+    names |= set(own_services(r.robot, snap.services, set(snap.robots)) or {})
     return sorted(names)[:MAX_BEHAVIOURS]
 
 

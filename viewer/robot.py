@@ -39,6 +39,27 @@ MAX_BEHAVIOURS = 32
 """Behaviour rows kept per robot (the arbiter's own limit); the highest priorities win."""
 MAX_PENDING = 64
 """Map batches held while a snapshot is awaited; older ones go (the snapshot covers them)."""
+REMOVED_S = 5.0
+"""s (wall) a behaviour that no longer exists stays in the table, greyed as "removed", before
+it leaves (``RobotState.review``)."""
+
+
+def own_services(robot: str, services, robots) -> dict[str, str] | None:
+    """Behaviour name -> supervisor state of ``robot``'s behaviour services (``name`` for r0,
+    ``name.rN`` for robot rN, the supervisor's naming); None when no supervisor's table is known.
+    ``robots``: the robot names, so r0 does not claim another robot's ``name.rN``."""
+    if services is None:
+        return None
+    out: dict[str, str] = {}
+    for s in services:
+        if s.kind != "behaviour":
+            continue
+        base, _, suffix = s.name.rpartition(".")
+        if robot != "r0" and base and suffix == robot:
+            out[base] = s.state
+        elif robot == "r0" and not (base and suffix in robots):
+            out[s.name] = s.state
+    return out
 
 
 def follow_error(sonar: Sonar, info: RobotInfo | None) -> float:
@@ -82,6 +103,8 @@ class RobotState:
     behaviours: dict[str, dict] = field(default_factory=dict)  # name -> last BehaviourStatus row
     last_sample_t: float = -math.inf
     n_points: int = 0  # coordinates in ``points`` at snapshot time (points is append-only)
+    status_at: float = -math.inf  # monotonic s when ``status`` arrived (its age in the panel)
+    truth_at: float = -math.inf  # monotonic s when ``truth`` arrived
 
     def copy(self) -> RobotState:
         """A copy for one render (``points`` is shared: it is only ever appended to)."""
@@ -100,6 +123,7 @@ class RobotState:
         behaviour rows, trail and plots. The map stays: it is the mapper's to keep or restart
         (it keeps it and goes on numbering batches; a batch numbered 0 starts the map over)."""
         self.truth = self.pose = self.sonar = self.status = None
+        self.status_at = self.truth_at = -math.inf
         self.behaviours = {}
         self.trail.clear()
         self.plot.clear()
@@ -113,6 +137,24 @@ class RobotState:
         self.map_epoch += 1
         self.pending.clear()
         self.needs_snapshot = True
+
+    def review(self, services: dict[str, str] | None, now: float) -> None:
+        """Mark each behaviour row that no longer exists "removed" (at ``now``, monotonic s) and
+        drop it ``REMOVED_S`` later. A row exists while it is alive, or (``services``: this
+        robot's ``own_services``) while the supervisor lists its service, or (no supervisor
+        known) while the arbiter lists it. Each row's ``service`` is its supervisor state."""
+        for name, row in list(self.behaviours.items()):
+            svc = None if services is None else services.get(name)
+            row["service"] = svc
+            listed = row.get("listed", True)
+            exists = row["alive"] or (listed if services is None else svc is not None)
+            if exists:
+                row["removed"] = None
+            elif row.get("removed") is None:
+                row["removed"] = now
+            gone = row["removed"] is not None and now - row["removed"] > REMOVED_S
+            if gone and not listed:  # a listed one stays hidden, or it would come back
+                del self.behaviours[name]
 
     def apply(self, msg, counts) -> None:
         """Fold a Truth, Sonar, Pose or ArbiterStatus of the current run; the newest wins."""
@@ -150,13 +192,19 @@ class RobotState:
         listed = {b.name for b in rows}
         for name, row in self.behaviours.items():
             if name not in listed:  # the arbiter no longer lists it: gone
-                row.update(alive=False, answered=False, active=False, suppressed=False)
+                row.update(
+                    alive=False, answered=False, active=False, suppressed=False, listed=False
+                )
         for b in rows:
             if b.name not in self.behaviours and len(self.behaviours) >= MAX_BEHAVIOURS:
                 # full: forget a row the arbiter no longer lists (there is one, since at most
                 # MAX_BEHAVIOURS names are listed and this one is not kept yet)
                 del self.behaviours[next(n for n in self.behaviours if n not in listed)]
+            old = self.behaviours.get(b.name, {})
             self.behaviours[b.name] = {
+                "listed": True,
+                "removed": old.get("removed"),
+                "service": old.get("service"),
                 "priority": b.priority,
                 "state": b.state,
                 "alive": b.alive,

@@ -11,10 +11,11 @@ lead: they pass ``admit`` and may start a run. The arbiter's status and the mapp
 they count only with the epoch the robot's gate holds and a tick at most ``AHEAD`` past its
 newest, so a service that does not copy the epoch (or a forger) cannot flip the run back and
 forth. A new epoch (a reset or a simulator restart) drops the robot's run state (pose, sonar,
-trail, plots, winner, command, behaviour rows) and the Clock's gate records the reset for the
-panel. Messages of another run or implausibly far ahead are counted and ignored. Map messages
-must carry the robot's current epoch; the map itself outlives a reset as the mapper's does (a
-batch numbered 0 starts it over).
+trail, plots, winner, command, behaviour rows), on the Clock's new epoch already (the Clock moves
+every robot's gate to it) or on the robot's own Truth or Sonar, whichever comes first; the
+Clock's gate records the reset for the panel. Messages of another run or implausibly far ahead
+are counted and ignored. Map messages must carry the robot's current epoch; the map itself
+outlives a reset as the mapper's does (a batch numbered 0 starts it over).
 
 Bounds: robots are the ones ``WorldInfo`` lists (at most ``MAX_UNLISTED`` before it is known),
 at most ``MAX_BEHAVIOURS`` behaviour rows per robot, ``MAX_PENDING`` held map batches,
@@ -23,7 +24,9 @@ supervisor rows in all. Nothing is keyed by a name from the wire without one of 
 
 Supervisors: each host's supervisor puts its table on ``<ns>/services/<host>`` every second;
 the panel shows the rows of every host's newest table, and ``expire_services`` drops a host's
-table once it is older than the given age (that supervisor is gone or cut off).
+table once it is older than the given age (that supervisor is gone or cut off). Behaviour rows
+whose service no longer exists are marked removed and leave ``REMOVED_S`` later
+(``RobotState.review``, run on every status and every table).
 """
 
 from __future__ import annotations
@@ -37,10 +40,12 @@ from brooks.viewer.robot import (  # noqa: F401 (the names the dashboard's users
     MAX_BEHAVIOURS,
     MAX_PENDING,
     PLOT_WINDOW,
+    REMOVED_S,
     SAMPLE_DT,
     TRAIL_LEN,
     RobotState,
     follow_error,
+    own_services,
 )
 
 from brooks.keys import check_chunk
@@ -117,6 +122,7 @@ class Snapshot:
     last_reset: Reset | None = None
     services: list[Service] | None = None  # None: no supervisor answered (yet)
     ignored: dict[str, int] = field(default_factory=dict)  # "old run" / "far ahead" -> count
+    now: float | None = None  # the state's monotonic clock at the copy (ages: status_at ...)
 
 
 class StackState:
@@ -188,6 +194,7 @@ class StackState:
                 self.version += 1
             self.tables.clear()
             self.services = None
+            self._review_all()
 
     def expire_services(self, max_age: float) -> None:
         """Drop each host's table older than ``max_age`` s (its supervisor stopped putting)."""
@@ -218,10 +225,19 @@ class StackState:
                 self.resets += 1
                 self.last_reset = Reset(self._wall(), msg.epoch, msg.tick)
                 self.world_stale = True  # a restarted simulator may serve another world
+                self._new_run_everywhere(msg)
             self.clock = msg
         elif verdict != OLD and verdict != AHEAD_:
             if self.clock is None or msg.tick >= self.clock.tick:
                 self.clock = msg
+
+    def _new_run_everywhere(self, msg: Clock) -> None:
+        """The Clock began a new run: each robot's gate is moved to it and its old run's
+        winner, command and rows dropped now, not at its first Truth of the new run."""
+        for name, r in self.robots.items():
+            gate = self.gates[name]
+            if gate.epoch != msg.epoch and gate.admit(msg.epoch, msg.tick) == NEW:
+                r.new_run()
 
     def _run_message(self, msg) -> None:
         r = self.robot(msg.robot)
@@ -236,7 +252,19 @@ class StackState:
             return
         if verdict == NEW:
             r.new_run()
+        before = r.status, r.truth
         r.apply(msg, self.counts)
+        if r.truth is not before[1]:
+            r.truth_at = self._mono()
+        if r.status is not before[0]:
+            r.status_at = self._mono()
+            r.review(own_services(r.robot, self.services, self.robots), r.status_at)
+
+    def _review_all(self) -> None:
+        """Every robot's behaviour rows against the supervisors' tables as they are now."""
+        now = self._mono()
+        for r in self.robots.values():
+            r.review(own_services(r.robot, self.services, self.robots), now)
 
     def _follow(self, gate: TickGate, msg) -> str:
         """OK for a status or pose of the gate's run and not far past its newest tick."""
@@ -310,9 +338,11 @@ class StackState:
         """``services``: every host's rows, hosts in name order, at most MAX_SERVICES."""
         if not self.tables:
             self.services = None
+            self._review_all()
             return
         merged = [row for host in sorted(self.tables) for row in self.tables[host][1]]
         self.services = merged[:MAX_SERVICES]
+        self._review_all()
 
     def snapshot(self) -> Snapshot:
         """A copy for the render loop."""
@@ -330,4 +360,5 @@ class StackState:
                     "far ahead": self.counts["far_ahead"],
                     "unknown robot": self.counts["unknown_robot"],
                 },
+                self._mono(),
             )

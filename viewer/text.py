@@ -12,6 +12,8 @@ import math
 import re
 import time
 
+from brooks.viewer.robot import REMOVED_S
+
 from brooks.logs import clip
 from brooks.messages import Clock
 
@@ -21,6 +23,17 @@ SHOWN = 8
 """Names listed in one health line before "and N more"."""
 STALE_TICKS = 20
 """Ticks (2 s at 10 Hz) the arbiter's status may trail the clock before the panel says so."""
+STALE_S = 1.0
+"""s (wall) a winner, command or speed may be old before the panel says "stale N s"."""
+NAME_CELL = 20
+"""Characters of a behaviour name in the table (a longer one is cut with "…", shown in full
+under the table)."""
+STATE_CELL = 16
+"""Characters of a state in the table (cut with "…"; the full state is under the table)."""
+FULL = 64
+"""Characters of a name or state in the full-text line (the wire's ``MAX_NAME``)."""
+GREY = "#999"
+"""The colour of a removed row."""
 
 _SPECIAL = re.compile(r"([\\`*_{}\[\]#|<>~])")
 """Characters that could start emphasis, code, a link, HTML, a heading or a table cell."""
@@ -99,39 +112,104 @@ def health_text(snap) -> str:
     return "\n".join(rows)
 
 
-def behaviour_text(r, clock: Clock | None = None) -> str:
-    """Winner line, missing required behaviours, a stale-status warning, and a table of
-    behaviours for one robot's state (highest priority first)."""
+def age_text(at: float, now: float | None, clock: Clock | None = None) -> str:
+    """ " · **stale 3.2 s**" when a value that arrived at ``at`` (monotonic s) is older than
+    ``STALE_S`` at ``now`` (" (sim paused)" added while the clock says so); else empty."""
+    if now is None or now - at <= STALE_S:
+        return ""
+    age = now - at
+    shown = f"{age:.1f} s" if age < 100 else f"{age:.0f} s" if age < 1e6 else "long"
+    paused = " (sim paused)" if clock is not None and clock.paused else ""
+    return f" · **stale {shown}**{paused}"
+
+
+def short(text: object, limit: int) -> str:
+    """``text`` on one line, cut to ``limit`` characters with an ellipsis, escaped."""
+    one_line = " ".join(str(text).split())
+    if len(one_line) > limit:
+        one_line = one_line[: limit - 1] + "…"
+    return _SPECIAL.sub(r"\\\1", one_line)
+
+
+def command_text(cmd) -> str:
+    """The arbiter's command with its units: forward speed, and the heading change (relative to
+    the robot's current heading, ``Command.heading``) or the turn rate."""
+    if cmd.heading is not None:
+        turn = f"heading change {cmd.heading:+.3f} rad ({math.degrees(cmd.heading):+.0f}°)"
+    elif cmd.rot_vel is not None:
+        turn = f"turn rate {cmd.rot_vel:+.2f} rad/s"
+    else:
+        turn = "no turn"
+    return f"**command**: forward {cmd.v:+.3f} m/s, {turn}"
+
+
+def _alive(b: dict) -> str:
+    if b.get("removed") is not None:
+        return "removed"
+    if b["alive"]:
+        return "alive"
+    svc = b.get("service")
+    return f"dead ({cell(svc)})" if svc and svc != "running" else "dead"
+
+
+def _shown_rows(r, now: float | None) -> list[tuple[str, dict]]:
+    """Rows highest priority first; a removed one only for ``REMOVED_S`` after its removal."""
+    rows = sorted(r.behaviours.items(), key=lambda kv: (-kv[1]["priority"], kv[0]))
+    return [
+        (n, b)
+        for n, b in rows
+        if now is None or b.get("removed") is None or now - b["removed"] <= REMOVED_S
+    ]
+
+
+def behaviour_text(r, clock: Clock | None = None, now: float | None = None) -> str:
+    """Winner line, missing required behaviours, a stale-status warning, the command and the
+    robot's speed with units, and a table of behaviours for one robot's state (highest priority
+    first; names and states cut to fit, the full ones under it). ``now`` (the state's monotonic
+    s) marks values older than ``STALE_S`` and hides rows removed ``REMOVED_S`` ago."""
     if r is None:
         return "no robot yet"
     st = r.status
     if st is None:
         return f"**{cell(r.robot)}**: waiting for the arbiter"
-    cmd = st.cmd
-    turn = (
-        f"heading {math.degrees(cmd.heading):+.0f}°"
-        if cmd.heading is not None
-        else f"rot {cmd.rot_vel:+.2f} rad/s"
-        if cmd.rot_vel is not None
-        else "no turn"
-    )
-    rows = [f"**winner: {cell(st.winner) or 'none'}** · tick {st.tick}  "]
+    stale = age_text(r.status_at, now, clock)
+    rows = [f"**winner: {cell(st.winner) or 'none'}** · tick {st.tick}{stale}  "]
     if st.missing:
         rows.append(f"**STOP: required behaviour missing: {names_text(list(st.missing))}**  ")
     if clock is not None and clock.epoch == st.epoch and clock.tick - st.tick > STALE_TICKS:
         rows.append(f"**arbiter silent**: its last status is {clock.tick - st.tick} ticks old  ")
+    rows.append(f"{command_text(st.cmd)}{stale}  ")
+    if r.truth is not None:
+        t = r.truth
+        rows.append(
+            f"**robot** (true): speed {t.v:+.3f} m/s, turn rate {t.w:+.2f} rad/s"
+            f"{age_text(r.truth_at, now, clock)}  "
+        )
     rows += [
-        f"map {r.n_points // 2} points, {len(r.lines) // 4} lines  ",
-        f"cmd v {cmd.v:+.3f} m/s, {turn}",
+        f"map {r.n_points // 2} points, {len(r.lines) // 4} lines",
         "",
         "| behaviour | prio | state | alive | answered | suppressed | required |",
         "|---|---|---|---|---|---|---|",
     ]
-    for name, b in sorted(r.behaviours.items(), key=lambda kv: (-kv[1]["priority"], kv[0])):
-        label = f"**{cell(name)}**" if name == st.winner else cell(name)
-        rows.append(
-            f"| {label} | {b['priority']} | {cell(b['state'])} | "
-            f"{'alive' if b['alive'] else 'dead'} | {_yes(b['answered'])} | "
-            f"{_yes(b['suppressed'])} | {_yes(b.get('required', False))} |"
-        )
+    cut = []
+    for name, b in _shown_rows(r, now):
+        label = short(name, NAME_CELL)
+        label = f"**{label}**" if name == st.winner else label
+        state = short(b["state"], STATE_CELL)
+        if len(name) > NAME_CELL or len(b["state"]) > STATE_CELL:
+            cut.append(f"{cell(name, FULL)}: {cell(b['state'], FULL)}")
+        cells = [
+            label,
+            str(b["priority"]),
+            state,
+            _alive(b),
+            _yes(b["answered"]),
+            _yes(b["suppressed"]),
+            _yes(b.get("required", False)),
+        ]
+        if b.get("removed") is not None:  # greyed until it leaves
+            cells = [f'<span style="color:{GREY}">{c}</span>' for c in cells]
+        rows.append(f"| {' | '.join(cells)} |")
+    if cut:
+        rows += ["", "**in full** (name: state):  "] + [f"{c}  " for c in cut]
     return "\n".join(rows)

@@ -82,7 +82,7 @@ def test_behaviour_text_shows_winner_table_and_dead_rows():
     }
     shown = text.behaviour_text(r)
     assert "winner: avoid" in shown
-    assert "heading +135°" in shown
+    assert "**command**: forward +0.025 m/s, heading change +2.356 rad (+135°)" in shown
     assert "| **avoid** | 70 | TURN\\_LEFT | alive |" in shown  # markdown-escaped underscore
     assert "| wander | 50 | FORWARD | dead | no | no | no |" in shown
     assert shown.index("avoid") < shown.index("wander")  # highest priority first
@@ -177,7 +177,7 @@ def test_missing_required_behaviour_and_a_silent_arbiter_are_said_in_the_panel()
     now = Clock(tick=71, t=7.1, mode="realtime", speed=1.0, paused=False, epoch=9)
     shown = text.behaviour_text(r, now)
     assert "**STOP: required behaviour missing: avoid**" in shown
-    assert "winner: none" in shown and "cmd v +0.000 m/s" in shown
+    assert "winner: none" in shown and "forward +0.000 m/s, turn rate +0.00 rad/s" in shown
     assert "| avoid | 70 | S | dead | no | no | yes |" in shown
     assert "**arbiter silent**: its last status is 21 ticks old" in shown
     fresh = Clock(tick=70, t=7.0, mode="realtime", speed=1.0, paused=False, epoch=9)
