@@ -133,6 +133,7 @@ class Panel:
                 aspect=2.0,
             )
         self._plot_sent = -math.inf
+        self._plot_version = -1  # the snapshot version the plots were last sent from
         with gui.add_folder("Layers"):
             for layer in LAYERS:
                 box = gui.add_checkbox(layer, initial_value=True)
@@ -238,8 +239,9 @@ class Panel:
         if r is not None:
             self._behaviour_controls(control_names(r, snap))
         now = time.monotonic()
-        if now - self._plot_sent >= PLOT_PERIOD and r is not None and len(r.plot) >= 2:
-            self._plot_sent = now
+        fresh = snap.version != self._plot_version  # a silent stack's redraw re-sends nothing
+        if fresh and now - self._plot_sent >= PLOT_PERIOD and r is not None and len(r.plot) >= 2:
+            self._plot_sent, self._plot_version = now, snap.version
             e, n = plot_arrays(r)
             self.err_plot.data = e
             self.near_plot.data = n

@@ -6,7 +6,9 @@ from __future__ import annotations
 
 import re
 
+import viser
 from brooks.viewer import panel, text
+from brooks.viewer.scene import Scene
 from brooks.viewer.state import REMOVED_S, StackState
 from conftest import clock_at, status_at, truth_at
 
@@ -214,3 +216,28 @@ def test_labels_say_heading_change_or_turn_rate_and_the_robots_speed_in_si_units
     s.apply("k", status_at(3, (("wander", 50),), E1, "wander", 0.1))
     shown = text.behaviour_text(s.snapshot().robots["r0"], None, 0.0)
     assert "forward +0.100 m/s, no turn" in shown
+
+
+def test_the_panel_on_a_browserless_server_shows_removal_and_age_and_drops_the_buttons():
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    try:
+        now = [10.0]
+        s = StackState(clock=lambda: now[0])
+        p = panel.Panel(server, Scene(server), actions=None, state=s)
+        s.apply("ns/services/h", table(avoid="running", follow="running"))
+        feed(s, 1, [("avoid", 70, True, "S"), ("follow", 60, True, "S")])
+        p.update(s.snapshot())
+        assert set(p.behaviour_rows) == {"avoid", "follow"}
+        assert "stale" not in p.behaviour_md.content
+        s.apply("ns/services/h", table(avoid="running"))  # follow swapped out
+        feed(s, 2, [("avoid", 70, True, "S"), ("follow", 60, False, "S")])
+        now[0] += 2.5  # then the stack falls silent
+        p.update(s.snapshot())
+        assert set(p.behaviour_rows) == {"avoid"}  # its buttons went with it
+        assert "removed" in p.behaviour_md.content and "stale 2.5 s" in p.behaviour_md.content
+        now[0] += REMOVED_S
+        p.update(s.snapshot())  # nothing new, only time: the row leaves, the age moves on
+        assert "follow" not in p.behaviour_md.content
+        assert "stale 7.5 s" in p.behaviour_md.content
+    finally:
+        server.stop()
