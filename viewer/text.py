@@ -25,10 +25,10 @@ STALE_TICKS = 20
 """Ticks (2 s at 10 Hz) the arbiter's status may trail the clock before the panel says so."""
 STALE_S = 1.0
 """s (wall) a winner, command or speed may be old before the panel says "stale N s"."""
-NAME_CELL = 20
+NAME_CELL = 14
 """Characters of a behaviour name in the table (a longer one is cut with "…", shown in full
 under the table)."""
-STATE_CELL = 16
+STATE_CELL = 14
 """Characters of a state in the table (cut with "…"; the full state is under the table)."""
 FULL = 64
 """Characters of a name or state in the full-text line (the wire's ``MAX_NAME``)."""
@@ -49,10 +49,6 @@ def names_text(names: list[str]) -> str:
     """At most SHOWN names, each through ``cell``, then "and N more"."""
     shown = ", ".join(cell(n) for n in names[:SHOWN])
     return f"{shown} and {len(names) - SHOWN} more" if len(names) > SHOWN else shown
-
-
-def _yes(flag: bool) -> str:
-    return "yes" if flag else "no"
 
 
 def reset_text(snap) -> str:
@@ -143,13 +139,19 @@ def command_text(cmd) -> str:
     return f"**command**: forward {cmd.v:+.3f} m/s, {turn}"
 
 
-def _alive(b: dict) -> str:
+def _status(b: dict) -> str:
+    """The row's status cell: ``alive``, ``dead``, ``dead (stopped)`` (the supervisor's state
+    when not running) or ``removed``, then what is unusual: ``no answer`` (alive, but its
+    desire missed the tick), ``suppressed``, ``required``."""
     if b.get("removed") is not None:
-        return "removed"
-    if b["alive"]:
-        return "alive"
-    svc = b.get("service")
-    return f"dead ({cell(svc)})" if svc and svc != "running" else "dead"
+        words = ["removed"]
+    elif b["alive"]:
+        words = ["alive"] + ([] if b["answered"] else ["no answer"])
+    else:
+        svc = b.get("service")
+        words = [f"dead ({cell(svc)})" if svc and svc != "running" else "dead"]
+    words += ["suppressed"] * bool(b["suppressed"]) + ["required"] * bool(b.get("required"))
+    return ", ".join(words)
 
 
 def _shown_rows(r, now: float | None) -> list[tuple[str, dict]]:
@@ -188,8 +190,8 @@ def behaviour_text(r, clock: Clock | None = None, now: float | None = None) -> s
     rows += [
         f"map {r.n_points // 2} points, {len(r.lines) // 4} lines",
         "",
-        "| behaviour | prio | state | alive | answered | suppressed | required |",
-        "|---|---|---|---|---|---|---|",
+        "| behaviour | prio | state | status |",
+        "|---|---|---|---|",
     ]
     cut = []
     for name, b in _shown_rows(r, now):
@@ -198,18 +200,11 @@ def behaviour_text(r, clock: Clock | None = None, now: float | None = None) -> s
         state = short(b["state"], STATE_CELL)
         if len(name) > NAME_CELL or len(b["state"]) > STATE_CELL:
             cut.append(f"{cell(name, FULL)}: {cell(b['state'], FULL)}")
-        cells = [
-            label,
-            str(b["priority"]),
-            state,
-            _alive(b),
-            _yes(b["answered"]),
-            _yes(b["suppressed"]),
-            _yes(b.get("required", False)),
-        ]
+        cells = [label, str(b["priority"]), state, _status(b)]
         if b.get("removed") is not None:  # greyed until it leaves
             cells = [f'<span style="color:{GREY}">{c}</span>' for c in cells]
         rows.append(f"| {' | '.join(cells)} |")
     if cut:
-        rows += ["", "**in full** (name: state):  "] + [f"{c}  " for c in cut]
+        wrap = '<span style="overflow-wrap:anywhere">'  # a long word wraps in the panel
+        rows += ["", "**in full** (name: state):  "] + [f"{wrap}{c}</span>  " for c in cut]
     return "\n".join(rows)

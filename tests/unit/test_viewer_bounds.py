@@ -81,7 +81,7 @@ def test_long_and_markup_names_are_clipped_and_escaped_in_the_panel():
     assert "a\\|b\\*c" in panel and "\\<img src=x\\>" in panel
     assert "STOP: required behaviour missing:" in panel and "and 492 more" in panel
     table = [line for line in panel.splitlines() if line.startswith("| ")]
-    assert all(line.replace("\\|", "").count("|") == 8 for line in table)  # 7 columns each
+    assert all(line.replace("\\|", "").count("|") == 5 for line in table)  # 4 columns each
 
 
 def test_robots_are_the_ones_the_world_lists():

@@ -87,7 +87,7 @@ def test_a_swapped_out_behaviour_is_greyed_removed_then_leaves_but_a_killed_one_
     rows = table_rows(text.behaviour_text(r, snap.clock, snap.now))
     assert "| dead (stopped) |" in rows["wander"] and "span" not in rows["wander"]
     assert "removed" in rows["follow"] and 'style="color:#999"' in rows["follow"]
-    assert rows["follow"].count("<span") == 7  # every cell greyed
+    assert rows["follow"].count("<span") == 4  # every cell greyed
     assert panel.control_names(r, snap) == ["avoid", "cruise", "wander"]  # no button for it
     # REMOVED_S later the arbiter still lists follow as dead: hidden, not shown again
     now[0] += REMOVED_S + 0.5
@@ -177,12 +177,12 @@ def test_a_60_character_state_keeps_the_table_readable_and_is_shown_in_full_belo
     snap = s.snapshot()
     shown = text.behaviour_text(snap.robots["r0"], snap.clock, snap.now)
     table = [line for line in shown.splitlines() if line.startswith("| ")]
-    assert len(table) == 3 and all(line.replace("\\|", "").count("|") == 8 for line in table)
+    assert len(table) == 3 and all(line.replace("\\|", "").count("|") == 5 for line in table)
     cells = [c.strip() for c in table_rows(shown)["follow"].split("|")[1:-1]]
-    assert len(cells) == 7 and cells[-3:] == ["yes", "no", "no"]  # suppressed is still there
+    assert len(cells) == 4 and cells[-1] == "alive"  # the status column is still there
     state_cell = cells[2].replace("\\", "")
     assert state_cell == long_state[: text.STATE_CELL - 1] + "…", state_cell
-    assert max(len(line) for line in table) < 100  # no cell can push the table wide
+    assert max(len(line) for line in table) < 60  # no cell can push the table wide
     assert long_state.replace("_", "\\_") in shown  # in full under the table
     assert "**in full** (name: state):" in shown
 
@@ -241,3 +241,17 @@ def test_the_panel_on_a_browserless_server_shows_removal_and_age_and_drops_the_b
         assert "stale 7.5 s" in p.behaviour_md.content
     finally:
         server.stop()
+
+
+def test_the_status_column_names_what_is_unusual():
+    r = StackState(clock=lambda: 0.0)
+    feed(r, 1, [("avoid", 70, True, "S")])
+    robot = r.snapshot().robots["r0"]
+    base = {"priority": 1, "state": "S", "active": True, "required": False}
+    robot.behaviours = {
+        "late": base | {"alive": True, "answered": False, "suppressed": False},
+        "quiet": base | {"alive": True, "answered": True, "suppressed": True, "required": True},
+    }
+    rows = table_rows(text.behaviour_text(robot, None, 0.0))
+    assert rows["late"].endswith("| alive, no answer |")
+    assert rows["quiet"].endswith("| alive, suppressed, required |")

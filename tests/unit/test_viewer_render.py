@@ -84,7 +84,7 @@ def test_behaviour_text_shows_winner_table_and_dead_rows():
     assert "winner: avoid" in shown
     assert "**command**: forward +0.025 m/s, heading change +2.356 rad (+135°)" in shown
     assert "| **avoid** | 70 | TURN\\_LEFT | alive |" in shown  # markdown-escaped underscore
-    assert "| wander | 50 | FORWARD | dead | no | no | no |" in shown
+    assert "| wander | 50 | FORWARD | dead |" in shown
     assert shown.index("avoid") < shown.index("wander")  # highest priority first
 
 
@@ -178,7 +178,7 @@ def test_missing_required_behaviour_and_a_silent_arbiter_are_said_in_the_panel()
     shown = text.behaviour_text(r, now)
     assert "**STOP: required behaviour missing: avoid**" in shown
     assert "winner: none" in shown and "forward +0.000 m/s, turn rate +0.00 rad/s" in shown
-    assert "| avoid | 70 | S | dead | no | no | yes |" in shown
+    assert "| avoid | 70 | S | dead, required |" in shown
     assert "**arbiter silent**: its last status is 21 ticks old" in shown
     fresh = Clock(tick=70, t=7.0, mode="realtime", speed=1.0, paused=False, epoch=9)
     assert "arbiter silent" not in text.behaviour_text(r, fresh)  # 20 ticks: within bounds
