@@ -5,9 +5,10 @@ its buttons need no secret and act through the viewer's operator session).
 Opens the page, waits for the live winner in the behaviour panel and the supervisor's "all
 running" line, presses "kill wander" (the supervisor kills the process, the arbiter reports it
 dead, the panel shows it and names it among the services not running), pauses and resumes, swaps
-follow for cruise through the dropdowns, resets the simulation (the panel shows the reset line
-and a live winner of the new run, not the old one), downloads both map files, and checks a
-screenshot's pixels for the wall, robot and map-point colours.
+follow for cruise through the dropdowns (follow's row then leaves the table), resets the
+simulation (the panel shows the reset line and a live winner of the new run, not the old one),
+downloads both map files, and checks a screenshot's pixels for the wall, robot and map-point
+colours.
 """
 
 from __future__ import annotations
@@ -127,6 +128,13 @@ def drive(stack: UpStack, url: str):
             )
             rows = stack.table()
             assert rows["cruise"][4] == "running" and "follow" not in rows, rows
+            # follow's service is gone: its row leaves the table (greyed "removed" for 5 s)
+            # (a behaviour row reads "follow  60  ..."; the plots' legends "follow error (m)")
+            page.wait_for_function(
+                """() => ![...document.querySelectorAll('tr')].some(
+                       tr => /^follow\\s+\\d+\\s/.test(tr.innerText.trim()))""",
+                timeout=30_000,
+            )
             # reset the simulation: the clock goes back to tick 0 and runs on from there
             # the clock line reads "t 12.3 s · tick 123"
             ticks_now = "() => Number(/ s · tick (\\d+)/.exec(document.body.innerText)?.[1] ?? -1)"
