@@ -21,7 +21,6 @@ import zenoh
 from brooks.viewer.state import StackState
 
 from brooks import bus, messages
-from brooks.codec import max_bytes
 from brooks.keys import Keys
 from brooks.logs import clip
 
@@ -129,23 +128,13 @@ class ViewerNode:
             self._ask(self.keys.map_snapshot(name), messages.MapSnapshot)
 
     def _ask(self, key: str, expected: type) -> None:
-        limit = max_bytes(expected)
-        try:
-            for reply in self.session.get(key, timeout=self.query_timeout):
-                if reply.ok is None:
-                    continue
-                try:
-                    if len(reply.ok.payload) > limit:  # before copying it out
-                        raise bus.DecodeError(f"reply of {len(reply.ok.payload)} bytes")
-                    msg = bus.decode(reply.ok.payload.to_bytes(), expected)
-                except bus.DecodeError as exc:
-                    with self.state.lock:
-                        self.state.counts["bad_reply"] += 1
-                    log.warning("bad reply on %s: %s", clip(key), clip(exc))
-                    continue
-                self.state.apply(key, msg)
-        except zenoh.ZError as exc:  # session closing
-            log.debug("query %s failed: %s", key, exc)
+        msg = bus.fetch(self.session, key, expected, self.query_timeout, self._bad_reply)
+        if msg is not None:
+            self.state.apply(key, msg)
+
+    def _bad_reply(self, _key: str) -> None:
+        with self.state.lock:
+            self.state.counts["bad_reply"] += 1
 
     def close(self) -> None:
         """Undeclare the subscriptions (the session is the caller's to close)."""

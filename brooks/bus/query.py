@@ -11,7 +11,7 @@ from typing import Any
 
 import zenoh
 
-from brooks.codec import DecodeError, decode, encode
+from brooks.codec import DecodeError, decode, encode, max_bytes
 from brooks.keys import Keys
 from brooks.logs import clip
 
@@ -47,19 +47,26 @@ def request(
     return out
 
 
-def fetch(session: zenoh.Session, key: str, expected: type, timeout: float = 2.0):
+def fetch(session: zenoh.Session, key: str, expected: type, timeout: float = 2.0, on_bad=None):
     """The first reply on ``key`` that decodes as ``expected`` (no payload sent), or None.
 
-    Never raises: a Zenoh error while the router is away is logged at debug level.
+    A reply over ``expected``'s size limit is refused before it is copied out; a refused reply
+    is logged and passed to ``on_bad(key)`` (a caller's counter). Never raises: a Zenoh error
+    while the router is away or the session closes is logged at debug level.
     """
+    limit = max_bytes(expected)
     try:
         for reply in session.get(key, timeout=timeout):
             if reply.ok is None:
                 continue
             try:
+                if len(reply.ok.payload) > limit:  # before copying it out
+                    raise DecodeError(f"reply of {len(reply.ok.payload)} bytes, limit {limit}")
                 return decode(reply.ok.payload.to_bytes(), expected)
             except DecodeError as exc:
-                log.warning("bad reply on %s: %s", key, exc)
+                log.warning("bad reply on %s: %s", clip(key), clip(exc))
+                if on_bad is not None:
+                    on_bad(key)
     except Exception as exc:  # zenoh errors while the router is away
         log.debug("get %s failed: %s", key, exc)
     return None

@@ -15,7 +15,6 @@ import queue
 import threading
 
 from brooks import bus, messages
-from brooks.codec import max_bytes
 from brooks.keys import Keys
 from brooks.logs import clip
 
@@ -144,24 +143,11 @@ class FoxgloveNode:
         """Query ``key`` unless answered before; the reply is queued (and returned)."""
         if key in self.answered:
             return None
-        limit = max_bytes(expected)
-        try:
-            for reply in self.session.get(key, timeout=self.query_timeout):
-                if reply.ok is None:
-                    continue
-                try:
-                    if len(reply.ok.payload) > limit:  # before copying it out
-                        raise bus.DecodeError(f"reply of {len(reply.ok.payload)} bytes")
-                    msg = bus.decode(reply.ok.payload.to_bytes(), expected)
-                except bus.DecodeError as exc:
-                    log.warning("bad reply on %s: %s", clip(key), clip(exc))
-                    continue
-                self.answered.add(key)
-                self.put(key, msg)
-                return msg
-        except Exception as exc:  # zenoh errors while the router is away or closing
-            log.debug("query %s failed: %s", key, exc)
-        return None
+        msg = bus.fetch(self.session, key, expected, self.query_timeout)
+        if msg is not None:
+            self.answered.add(key)
+            self.put(key, msg)
+        return msg
 
     def close(self) -> None:
         """Undeclare the subscriptions (the session is the caller's to close)."""
