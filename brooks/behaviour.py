@@ -15,6 +15,13 @@ is pre-empted):
    reset or restarted; ``brooks.ticks.TickGate`` says ``NEW``). Reset all per-run state here
    (timers, targets, odometry references): the new run's tick 0 follows at once.
 4. ``update(obs) -> Wish | None``: every tick; pure, must not block; ``None`` = no opinion.
+   It may also fill ``self.report`` (name -> float, e.g. ``{"error_m": -0.04}``): numbers the
+   behaviour measured this tick, sent with its Desire (``Desire.report``, an explicit
+   no-opinion one included) for the dashboard's plots and the record. The runner empties it
+   before each ``update``, so a number not set this tick is not sent (a gap, never a stale
+   value). At most ``MAX_REPORT`` (8) numbers, names ``[a-z][a-z0-9_]*`` of at most 32
+   characters ending in their unit, finite values; a bad report is logged, counted and not
+   sent, and the wish still is (``metrics``).
    ``preempted(by)``, the pre-emption hook (default no-op): before the next ``update`` when
    this behaviour had the control (it was the arbiter's winner) and a higher priority ``by``
    took it while this one still had an opinion; once per spell of control. Yielding (returning
@@ -34,13 +41,16 @@ from __future__ import annotations
 import ast
 import inspect
 import math
+import numbers
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from importlib.metadata import entry_points
 
 import numpy as np
 
-from brooks.messages import Channel, Desire, Odom, RobotInfo, Sonar
+from brooks.codec import DecodeError
+from brooks.messages import Channel, Desire, Metric, Odom, RobotInfo, Sonar
+from brooks.messages.control import MAX_REPORT, check_report
 
 GROUP = "brooks.behaviours"
 CHANNELS = ("vel", "heading", "rot_vel", "max_vel", "max_neg_vel", "max_rot_vel")
@@ -145,8 +155,10 @@ class Wish:
         priority: int,
         state: str,
         epoch: int = 0,
+        report: list[Metric] | None = None,
     ) -> Desire:
-        """The wire form of this wish (``epoch``: the run mark of the sonar it answers)."""
+        """The wire form of this wish (``epoch``: the run mark of the sonar it answers;
+        ``report``: the behaviour's numbers of this tick, see ``metrics``)."""
         chans = {}
         for c in CHANNELS:
             val = getattr(self, c)
@@ -160,17 +172,54 @@ class Wish:
             priority=priority,
             state=state,
             epoch=epoch,
+            report=list(report or ()),
             **chans,
         )
 
 
 def no_opinion(
-    robot: str, name: str, tick: int, t: float, priority: int, state: str, epoch: int = 0
+    robot: str,
+    name: str,
+    tick: int,
+    t: float,
+    priority: int,
+    state: str,
+    epoch: int = 0,
+    report: list[Metric] | None = None,
 ) -> Desire:
-    """An explicit "no opinion" Desire: the runner still answers every tick."""
+    """An explicit "no opinion" Desire: the runner still answers every tick (with the
+    behaviour's ``report`` of this tick, if any)."""
     return Desire(
-        robot=robot, name=name, tick=tick, t=t, priority=priority, state=state, epoch=epoch
+        robot=robot,
+        name=name,
+        tick=tick,
+        t=t,
+        priority=priority,
+        state=state,
+        epoch=epoch,
+        report=list(report or ()),
     )
+
+
+def metrics(report) -> list[Metric]:
+    """A behaviour's ``report`` (name -> number) as wire ``Metric``s, in name order.
+
+    Raises ``DecodeError`` (a ValueError) for what ``Desire`` would refuse: more than
+    ``MAX_REPORT`` numbers, a bad name, a value that is not a finite number."""
+    if not isinstance(report, dict):
+        raise DecodeError(f"report: expected a dict of name -> number, got {type(report).__name__}")
+    if len(report) > MAX_REPORT:
+        raise DecodeError(f"report: {len(report)} numbers, at most {MAX_REPORT}")
+    out = []
+    for name in sorted(report, key=str):
+        if not isinstance(name, str):
+            raise DecodeError(f"report name {name!r}: expected a string")
+        value = report[name]
+        if isinstance(value, numbers.Real) and not isinstance(value, bool):
+            value = float(value)  # numpy scalars too; the codec refuses the rest
+        out.append(Metric(name=name, value=value))
+    check_report(out)
+    return out
 
 
 class Behaviour(ABC):
@@ -178,8 +227,9 @@ class Behaviour(ABC):
 
     Subclasses set ``name`` and ``priority`` as class defaults (overridable per instance with
     the ``name`` and ``priority`` keywords) and keep ``state`` current (their FSM state's
-    name, shown on the dashboard). ``required`` (default False): the robot stops while this
-    behaviour is missing (see the module docstring).
+    name, shown on the dashboard) and may fill ``report`` each update with numbers they
+    measured (name -> float, units in the name). ``required`` (default False): the robot stops
+    while this behaviour is missing (see the module docstring).
     """
 
     name = "behaviour"
@@ -193,6 +243,7 @@ class Behaviour(ABC):
             self.priority = int(priority)
         self.info: RobotInfo | None = None
         self.state = "IDLE"
+        self.report: dict[str, float] = {}  # this tick's numbers (see the module docstring)
 
     def setup(self, info: RobotInfo) -> None:
         """Called once with the robot's model before the first tick."""
@@ -201,6 +252,7 @@ class Behaviour(ABC):
     def initialise(self) -> None:
         """Called before the first tick of each run (and after every reset); reset state here."""
         self.state = "IDLE"
+        self.report = {}
 
     @abstractmethod
     def update(self, obs: Observation) -> Wish | None:

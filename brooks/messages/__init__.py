@@ -1,7 +1,14 @@
 """Every wire message, by topic family; see docs/protocol.md for keys, rates and units."""
 
 from brooks.messages.admin import Reply, ServiceInfo, SimControl, SupervisorReply, SupervisorRequest
-from brooks.messages.control import ArbiterStatus, BehaviourStatus, Channel, Command, Desire
+from brooks.messages.control import (
+    ArbiterStatus,
+    BehaviourStatus,
+    Channel,
+    Command,
+    Desire,
+    Metric,
+)
 from brooks.messages.mapping import MapLines, MapPoints, MapSnapshot, Pose
 from brooks.messages.sensors import Odom, Sonar, Truth
 from brooks.messages.world import Clock, RobotInfo, WorldInfo
@@ -16,6 +23,7 @@ __all__ = [
     "MapLines",
     "MapPoints",
     "MapSnapshot",
+    "Metric",
     "Odom",
     "Pose",
     "Reply",

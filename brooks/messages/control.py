@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import field
 
 from brooks.codec import MAX_NAME, DecodeError, message
@@ -10,6 +11,13 @@ from brooks.codec import MAX_NAME, DecodeError, message
 ABSURD_VEL = 5.0  # m/s; a command beyond this is rejected, below it the robot's limits clamp it
 ABSURD_ROT_VEL = 10.0  # rad/s
 ABSURD_HEADING = 4 * math.pi  # rad
+MAX_REPORT = 8
+"""Most named numbers one behaviour may report per tick (``Desire.report``)."""
+MAX_METRIC_NAME = 32
+"""Longest name of a reported number, characters."""
+METRIC_NAME = re.compile(r"[a-z][a-z0-9_]*")
+"""A reported number's name: lower case letters, digits and ``_``, starting with a letter; by
+convention it ends in its unit (``error_m``, ``nearest_m``, ``turn_rad``)."""
 
 
 @message
@@ -55,6 +63,35 @@ class Channel:
 
 
 @message
+class Metric:
+    """One named number a behaviour reports with its desire (units in the name: ``error_m``)."""
+
+    name: str
+    value: float  # finite (the codec refuses NaN and infinities)
+
+    def validate(self):
+        """Refuse an empty, long or odd name (see ``METRIC_NAME``)."""
+        if len(self.name) > MAX_METRIC_NAME or not METRIC_NAME.fullmatch(self.name):
+            raise DecodeError(
+                f"report name {self.name[:40]!r}: expected [a-z][a-z0-9_]*, at most "
+                f"{MAX_METRIC_NAME} characters"
+            )
+
+
+def check_report(report: list[Metric]) -> None:
+    """Refuse a report of more than ``MAX_REPORT`` numbers or with a name given twice."""
+    if len(report) > MAX_REPORT:
+        raise DecodeError(f"report: {len(report)} numbers, at most {MAX_REPORT}")
+    if len({m.name for m in report}) != len(report):
+        raise DecodeError("report: a name given twice")
+
+
+def report_dict(report: list[Metric]) -> dict[str, float]:
+    """A report as name -> value."""
+    return {m.name: m.value for m in report}
+
+
+@message
 class Desire:
     """A behaviour's wish for one tick; every channel None means "no opinion".
 
@@ -75,11 +112,13 @@ class Desire:
     max_neg_vel: Channel | None = None
     max_rot_vel: Channel | None = None
     epoch: int = 0  # the run mark of the sensor tick it answers
+    report: list[Metric] = field(default_factory=list)  # what the behaviour measured this tick
 
     def validate(self):
-        """Refuse long names or states, and channels no Command could carry."""
+        """Refuse long names or states, channels no Command could carry and a bad report."""
         if len(self.name) > MAX_NAME or len(self.state) > MAX_NAME:
             raise DecodeError(f"name or state longer than {MAX_NAME} characters")
+        check_report(self.report)
         for name, limit in _CHANNEL_LIMITS:
             ch = getattr(self, name)
             if ch is not None and abs(ch.value) > limit:
@@ -124,6 +163,11 @@ class BehaviourStatus:
     active: bool  # it had an opinion
     suppressed: bool  # it had an opinion but higher priorities left it no strength
     required: bool = False  # the robot stops while it is missing (``brooks arbiter --require``)
+    report: list[Metric] = field(default_factory=list)  # its desire's report this tick, if any
+
+    def validate(self):
+        """Refuse a bad report (as ``Desire`` does)."""
+        check_report(self.report)
 
 
 @message

@@ -104,6 +104,7 @@ class Verdict:
             active=name in self.res.active,
             suppressed=name in self.res.suppressed,
             required=name in self.required,
+            report=d.report if d else [],
         )
 
 

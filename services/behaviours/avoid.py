@@ -15,6 +15,10 @@ Two additions to the report, found by tuning in ``brooks.launch.inprocess``: the
 transducers also trigger, at ``side_proximity`` (0.12 m), since a convex corner can slip between
 the front rays; and closer than ``stop_distance`` (0.18 m) the turn is made on the spot, since
 the robot's rotation cannot reverse at once and 0.025 m/s forward pushed it into corners.
+
+Report (``Desire.report``, docs/protocol.md): ``nearest_m``, the least distance from the body
+of an echo among the readings it watches (the "ahead" and the +-90 deg side transducers), m, on
+every tick one of them has an echo, turning or not; none when none has.
 """
 
 from __future__ import annotations
@@ -60,6 +64,9 @@ class Avoid(Behaviour):
         ahead = h <= self.ahead + 1e-9
         side = np.abs(h - math.pi / 2) < math.radians(1.0)
         near = (ahead & (clear < self.proximity)) | (side & (clear < self.side_proximity))
+        watched = clear[ahead | side]
+        nearest = float(watched.min()) if watched.size else math.inf
+        self.report = {"nearest_m": nearest} if math.isfinite(nearest) else {}
         if not near.any():
             self.state = "IDLE"
             return None

@@ -23,6 +23,10 @@ distance over that many ticks (1: raw, the report's) for noisy sonar. The follow
 while it still has an edge in range; the PID memory is cleared when following starts or the
 side changes. See docs/behaviours.md for figures.
 
+Report (``Desire.report``, docs/protocol.md): ``error_m``, the error the PID steers on
+(``edges.follow_error`` of the smoothed distance and ``setpoint``, m: + too far, - too close),
+on every FOLLOW tick; none while IDLE (no edge within ``detect``).
+
 ``TUNED`` is the tuned variant: the report's gains with the distance averaged over 5 ticks
 (``[params.follow] smooth = 5`` in a scenario). On the cone sonar it weaves a third as much.
 """
@@ -105,6 +109,7 @@ class Follow(Behaviour):
         self.distances.append(float(clear[on_side].min()))
         distance = sum(self.distances) / len(self.distances)
         self.state = "FOLLOW"
+        self.report = {"error_m": edges.follow_error(distance, self.setpoint)}
         return Wish(vel=self.speed, heading=self.side * math.radians(self.pid(distance)))
 
     def pid(self, distance: float) -> float:

@@ -35,6 +35,7 @@ from brooks.behaviour import (
     Observation,
     PreemptWatch,
     make_behaviour,
+    metrics,
     no_opinion,
     parse_value,
     registered,
@@ -137,6 +138,7 @@ class BehaviourNode:
         self.failures = 0  # update calls that raised
         self.preemptions = 0  # preempted calls made
         self.hook_failures = 0  # initialise or preempted calls that raised
+        self.bad_reports = 0  # reports refused (``metrics``): the desire went without
         self.status_tick = -1  # newest ArbiterStatus tick of this run
         self.lock = threading.Lock()
 
@@ -213,17 +215,32 @@ class BehaviourNode:
     def step(self, odom: Odom, sonar: Sonar):
         """The Desire answering ``sonar.tick`` (no opinion when the behaviour has none or fails)."""
         b, robot, name = self.behaviour, self.robot, self.behaviour.name
+        report = []
         try:
+            b.report = {}  # a number not set this tick is not sent
             wish = b.update(Observation.from_messages(self.info, odom, sonar))
+            report = self.report_of(b)
             if wish is not None:
                 return wish.to_desire(
-                    robot, name, sonar.tick, sonar.t, b.priority, b.state, sonar.epoch
+                    robot, name, sonar.tick, sonar.t, b.priority, b.state, sonar.epoch, report
                 )
         except Exception:  # a behaviour bug costs one tick, not the service
             self.failures += 1
             if self.failures <= self.FAILURES_SHOWN or self.failures % 100 == 0:
                 log.exception("%s: update failed (#%d)", name, self.failures)
-        return no_opinion(robot, name, sonar.tick, sonar.t, b.priority, b.state, sonar.epoch)
+        return no_opinion(
+            robot, name, sonar.tick, sonar.t, b.priority, b.state, sonar.epoch, report
+        )
+
+    def report_of(self, b: Behaviour) -> list:
+        """``b.report`` as wire Metrics; a bad one is logged, counted and not sent."""
+        try:
+            return metrics(b.report)
+        except ValueError as exc:
+            self.bad_reports += 1
+            if self.bad_reports <= self.FAILURES_SHOWN or self.bad_reports % 100 == 0:
+                log.warning("%s: report not sent (#%d): %s", b.name, self.bad_reports, exc)
+            return []
 
 
 def main(

@@ -23,7 +23,10 @@ SAMPLES = [
     m.Channel(value=0.1, strength=0.5),
     m.Desire("r0", "avoid", 3, 0.3, 70, "TURN_LEFT", vel=m.Channel(0.025), heading=m.Channel(2.3)),
     m.Desire("r0", "wander", 3, 0.3, 50, "IDLE"),
+    m.Desire("r0", "follow", 3, 0.3, 60, "FOLLOW", report=[m.Metric("error_m", -0.04)]),
+    m.Metric("nearest_m", 0.31),
     m.BehaviourStatus("avoid", 70, "IDLE", True, True, False, False),
+    m.BehaviourStatus("avoid", 70, "IDLE", True, True, False, False, report=[m.Metric("a", 1)]),
     m.ArbiterStatus(
         "r0", 3, 0.3, "avoid", [m.BehaviourStatus("a", 1, "S", True, True, True, False)], CMD
     ),
