@@ -21,6 +21,7 @@ COMMANDS = {
     "behaviour": ("brooks.services.behaviours.runner:cli", "run one behaviour as a service"),
     "arbiter": ("brooks.services.arbiter.service:cli", "the arbiter service"),
     "mapper": ("brooks.services.mapper.service:cli", "the mapper service"),
+    "fleet": ("brooks.launch.fleet:cli", "behaviour, arbiter or mapper for many robots at once"),
     "viewer": ("brooks.viewer.app:cli", "the web dashboard"),
     "foxglove": ("brooks.services.foxglove.service:cli", "bridge a running stack to Foxglove"),
     "map": ("brooks.services.mapper.mapcli:cli", "inspect, convert and render .map files"),

@@ -22,6 +22,7 @@ import zenoh
 
 from brooks import bus
 from brooks.codec import DecodeError, decode
+from brooks.launch.groups import Groups
 from brooks.launch.ready import TokenWatch, resume_when_ready
 from brooks.launch.requests import Requests, fit, handle
 from brooks.launch.table import (
@@ -94,6 +95,7 @@ class Supervisor:
             key=_robot_order,
         )
         self.requests = Requests(self)
+        self.groups = Groups(self)  # fleet processes (groups.py): rows served by one child
         self.stop = threading.Event()
         self.watch: TokenWatch | None = None  # set by run(); None: no ``silent`` state
         self.session: zenoh.Session | None = None  # set by run() once the stack has started
@@ -106,6 +108,9 @@ class Supervisor:
 
     def _spawn(self, slot: Slot) -> None:
         name = check_name(slot.spec.name, "service name")
+        if self.groups.spawn(slot):  # a fleet process's row: its unit is served there
+            self._update_wanted()
+            return
         args = [*slot.spec.args]
         if slot.spec.kind == "mapper":
             args += ["--store", str(self.store_path(slot.spec))]
@@ -171,10 +176,14 @@ class Supervisor:
         """Stop service ``name`` and keep it stopped (no restart) until asked to start."""
         slot = self._slot(name)
         with self._lock:
-            if slot.child:
-                slot.child.stop()
+            self._stop_child(slot)
             slot.state = "stopped"
         return f"{name} stopped"
+
+    def _stop_child(self, slot: Slot) -> None:
+        """Stop the row's process, or, for a fleet process's row, only its unit."""
+        if not self.groups.stop(slot) and slot.child:
+            slot.child.stop()
 
     def start(self, name: str, params: dict[str, str] | None = None) -> str:
         """Start a stopped row, or a registered behaviour on one of the stack's robots.
@@ -209,8 +218,7 @@ class Supervisor:
         """Stop service ``name`` (if it runs) and start it again at once."""
         slot = self._slot(name)
         with self._lock:
-            if slot.child:
-                slot.child.stop()
+            self._stop_child(slot)
             slot.restarts += 1
             self._spawn(slot)
         return f"{name} restarted"
@@ -249,8 +257,7 @@ class Supervisor:
             self.kill(new_spec.name)
             raise RuntimeError(f"{impl} did not answer within {timeout:.0f} s; {name} kept")
         with self._lock:
-            if old.child:
-                old.child.stop()
+            self._stop_child(old)
             del self.slots[name]
             self._update_wanted()
         return f"{name} swapped for {new_spec.name} (priority {priority})"

@@ -24,6 +24,12 @@ MAX_PARAMS = 16
 """Most ``--param KEY=VALUE`` pairs one ``brooks start`` may carry."""
 MAX_PARAM_VALUE = 200
 """Longest parameter value, characters."""
+LAYOUTS = ("per-robot", "fleet")
+"""How a stack's per-robot rows run: a process each, or one process per role (fleet mode)."""
+LAYOUT_HELP = (
+    "per-robot: a process per robot and role; fleet: one process per role serves every "
+    "robot (default: per-robot for 1 robot, fleet for more)"
+)
 
 
 @dataclass(frozen=True)
@@ -49,6 +55,7 @@ class StackOptions:
     pause_at: int = 0  # the sim pauses once this tick is published (brooks run, lock-step)
     record: str = ""  # a recorder row writing this MCAP file (brooks record); "": none
     foxglove: int = 0  # a Foxglove bridge row on this WebSocket port (brooks foxglove); 0: none
+    layout: str = "per-robot"  # or "fleet": one process per role serves every robot's row
 
 
 @dataclass(frozen=True)
@@ -61,6 +68,7 @@ class ServiceSpec:
     robot: str = ""
     impl: str = ""  # behaviours: the registered behaviour it runs
     priority: int | None = None  # behaviours: None = the class default
+    group: str = ""  # fleet mode: the process serving this row (``fleet_group``); "": its own
 
 
 def robot_ids(n: int) -> list[str]:
@@ -164,12 +172,50 @@ def parse_params(items: list[str]) -> dict[str, str]:
     return out
 
 
+FLEET_KINDS = ("mapper", "behaviour", "arbiter")
+"""The kinds of row a fleet process serves."""
+
+
+def fleet_group(spec: ServiceSpec) -> str:
+    """The fleet process a per-robot row belongs to: ``fleet-<behaviour name>``,
+    ``fleet-arbiter`` or ``fleet-mapper``."""
+    if spec.kind == "behaviour":
+        return f"fleet-{spec.args[spec.args.index('--name') + 1]}"
+    return f"fleet-{spec.kind}"
+
+
+def fleet_args(spec: ServiceSpec) -> tuple[str, ...]:
+    """The ``brooks fleet ...`` arguments of the process serving ``spec``'s group: the row's
+    own arguments without its robot (and, for a behaviour, its seed, which is per unit). Two
+    rows whose ``fleet_args`` differ (a row started with other ``--param``) cannot share."""
+    args, i, per_unit = [], 0, ("--robot", "--seed") if spec.kind == "behaviour" else ("--robot",)
+    while i < len(spec.args):
+        if spec.args[i] in per_unit and i + 1 < len(spec.args):
+            i += 2
+            continue
+        args.append(spec.args[i])
+        i += 1
+    return ("fleet", *args)
+
+
+def fleet_unit(spec: ServiceSpec, gen: int, store: str = "") -> dict:
+    """The unit (``brooks.fleet``) that serves row ``spec`` in its fleet process; ``gen``
+    changes to restart it, ``store``: a mapper's map file."""
+    unit: dict = {"robot": spec.robot, "gen": gen}
+    if spec.kind == "behaviour" and "--seed" in spec.args:
+        unit["seed"] = int(spec.args[spec.args.index("--seed") + 1])
+    if store:
+        unit["store"] = store
+    return unit
+
+
 def build_table(opts: StackOptions) -> list[ServiceSpec]:
     """The stack in start order: simulator, then per robot mapper, behaviours, arbiter; viewer,
     Foxglove bridge and recorder when asked for.
 
     Each arbiter gets ``--require`` with the table's behaviours whose class has ``required =
-    True``: without one of them live and answering, it commands a stop."""
+    True``: without one of them live and answering, it commands a stop. In the fleet layout
+    the per-robot rows are the same, each marked with the fleet process that serves it."""
     sim = [
         "sim",
         "--map",
@@ -209,6 +255,8 @@ def build_table(opts: StackOptions) -> list[ServiceSpec]:
         if required:
             arbiter += ("--require", ",".join(required))
         table.append(ServiceSpec(scoped("arbiter", robot), "arbiter", arbiter, robot))
+    if opts.layout == "fleet":
+        table = [replace(s, group=fleet_group(s)) if s.kind in FLEET_KINDS else s for s in table]
     if opts.viewer:
         viewer = ("viewer", "--port", str(opts.viewer_port))
         if opts.viewer_host != "127.0.0.1":

@@ -27,6 +27,8 @@ from brooks.launch.record import check_output
 from brooks.launch.supervisor import Supervisor
 from brooks.launch.table import (
     DEFAULT_BEHAVIOURS,
+    LAYOUT_HELP,
+    LAYOUTS,
     StackOptions,
     build_table,
     check_name,
@@ -213,6 +215,7 @@ def add_stack_args(parser: argparse.ArgumentParser) -> None:
         help="r0's start pose, m, m, rad (default: the map's RobotHome)",
     )
     parser.add_argument("--no-mapper", action="store_true")
+    parser.add_argument("--layout", choices=LAYOUTS, default=None, help=LAYOUT_HELP)
     parser.add_argument(
         "--record",
         nargs="?",
@@ -257,6 +260,7 @@ def options_from_args(args, parser, base: StackOptions | None = None, **extra) -
         values["start"] = (x, y, th)
     if args.no_mapper:
         values["mapper"] = False
+    values["layout"] = args.layout or ("fleet" if values["robots"] > 1 else values["layout"])
     values.update(extra)
     if not 1 <= values["robots"] <= MAX_ROBOTS:
         parser.error(f"--robots {values['robots']}: expected 1-{MAX_ROBOTS}")

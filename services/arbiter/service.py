@@ -162,13 +162,8 @@ def main(
     return 0
 
 
-def cli(argv: list[str]) -> int:
-    """``brooks arbiter [--robot r0] [--deadline S] [--require NAME[,NAME...]]``; bad flags
-    exit 2."""
-    parser = node.parser(
-        "brooks arbiter", "resolve the behaviours' desires into commands", "arbiter"
-    )
-    parser.add_argument("--robot", default="r0")
+def add_arbiter_flags(parser) -> None:
+    """``--deadline`` and ``--require``: the flags of the one-robot arbiter and the fleet's."""
     parser.add_argument(
         "--deadline",
         type=node.number(float, 0.0, 60.0, open_low=True),
@@ -183,17 +178,36 @@ def cli(argv: list[str]) -> int:
         help="behaviours the robot must not drive without: while one is not live or has not "
         "answered a tick by its deadline, that tick's command is a stop (repeatable)",
     )
-    args = parser.parse_args(argv)
-    bus_cfg = bus.bus_from_args(args, parser)
+
+
+def require_from_args(args, parser) -> tuple[str, ...]:
+    """The ``--require`` names, checked (a bad one, or more than ``MAX_BEHAVIOURS``, exits 2)."""
     require = tuple(dict.fromkeys(n for item in args.require for n in item.split(",") if n))
     try:
-        check_chunk(args.robot, "robot")
         for name in require:
             check_chunk(name, "--require name")
     except ValueError as exc:
         parser.error(str(exc))
     if len(require) > MAX_BEHAVIOURS:
         parser.error(f"--require: at most {MAX_BEHAVIOURS} names")
+    return require
+
+
+def cli(argv: list[str]) -> int:
+    """``brooks arbiter [--robot r0] [--deadline S] [--require NAME[,NAME...]]``; bad flags
+    exit 2."""
+    parser = node.parser(
+        "brooks arbiter", "resolve the behaviours' desires into commands", "arbiter"
+    )
+    parser.add_argument("--robot", default="r0")
+    add_arbiter_flags(parser)
+    args = parser.parse_args(argv)
+    bus_cfg = bus.bus_from_args(args, parser)
+    require = require_from_args(args, parser)
+    try:
+        check_chunk(args.robot, "robot")
+    except ValueError as exc:
+        parser.error(str(exc))
     options = ArbiterOptions(robot=args.robot, deadline=args.deadline, require=require)
     return node.run(args, main, bus_cfg, options)
 

@@ -155,10 +155,9 @@ POSITIVE_FLAGS = (
 default is the field's)."""
 
 
-def cli(argv: list[str]) -> int:
-    """``brooks mapper ...``; bad flags exit 2."""
-    parser = node.parser("brooks mapper", __doc__.split("\n\n")[1], "mapper")
-    parser.add_argument("--robot", default=MapperOptions.robot)
+def add_mapper_flags(parser) -> None:
+    """The mapping flags (all but ``--robot`` and ``--store``): the one-robot mapper's and
+    the fleet's."""
     for field, kind, text in POSITIVE_FLAGS:
         default = getattr(MapperOptions, field)
         parser.add_argument(
@@ -190,6 +189,29 @@ def cli(argv: list[str]) -> int:
         default=GRID_CONE_DEG,
         help=f"degrees, beam width of the grid's sonar model (default {GRID_CONE_DEG:g})",
     )
+
+
+def mapper_options(args, robot: str) -> MapperOptions:
+    """``MapperOptions`` for ``robot`` from the flags of ``add_mapper_flags``."""
+    return MapperOptions(
+        robot=robot,
+        batch=args.batch,
+        every=args.every,
+        max_range=args.max_range,
+        line_every=args.line_every,
+        midpoint=args.midpoint,
+        seed=args.seed,
+        grid=not args.no_grid,
+        grid_res=args.grid_res,
+        grid_cone=math.radians(args.grid_cone),
+    )
+
+
+def cli(argv: list[str]) -> int:
+    """``brooks mapper ...``; bad flags exit 2."""
+    parser = node.parser("brooks mapper", __doc__.split("\n\n")[1], "mapper")
+    parser.add_argument("--robot", default=MapperOptions.robot)
+    add_mapper_flags(parser)
     parser.add_argument(
         "--store",
         metavar="PATH",
@@ -202,16 +224,5 @@ def cli(argv: list[str]) -> int:
         check_chunk(args.robot, "robot")
     except ValueError as exc:
         parser.error(str(exc))
-    options = MapperOptions(
-        robot=args.robot,
-        batch=args.batch,
-        every=args.every,
-        max_range=args.max_range,
-        line_every=args.line_every,
-        midpoint=args.midpoint,
-        seed=args.seed,
-        grid=not args.no_grid,
-        grid_res=args.grid_res,
-        grid_cone=math.radians(args.grid_cone),
-    )
+    options = mapper_options(args, args.robot)
     return node.run(args, main, bus_cfg, options, store_path=args.store)
