@@ -49,23 +49,34 @@ PLOT_POINTS = 150
 """Most samples per plotted series (the minute at 0.4 s spacing; ~3.6 kB per plot update)."""
 
 
-def _finite_rows(a: np.ndarray) -> np.ndarray:
-    """Rows with every value finite, at least two (uPlot's auto range breaks on NaN)."""
-    a = a[np.isfinite(a).all(axis=1)]
+def _timed_rows(a: np.ndarray) -> np.ndarray:
+    """Rows with a finite time, at least two (uPlot draws nothing from fewer: then two rows
+    with no values). NaN values stay: their series are drawn as points, so a NaN is a gap."""
+    a = a[np.isfinite(a[:, 0])]
     if len(a) >= 2:
         return a
-    return np.array([[0.0] + [0.0] * (a.shape[1] - 1), [1.0] + [0.0] * (a.shape[1] - 1)])
+    out = np.full((2, a.shape[1]), np.nan)
+    out[:, 0] = (0.0, 1.0)
+    return out
 
 
 def plot_arrays(r) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:
-    """((t, follow error), (t, min sonar, clearance)) over the last minute, thinned to
-    PLOT_POINTS; samples without a value (no edge within ``brooks.edges.DETECT``, no sonar or
-    RobotInfo yet) are left out, so the line joins across them."""
+    """((t, follow's error_m), (t, avoid's nearest_m, true clearance)) over the last minute,
+    thinned to PLOT_POINTS. The behaviour series are what follow and avoid reported
+    (``brooks.viewer.robot.PLOT_REPORTS``); a sample without a report (the behaviour not
+    running, late or not reporting: follow with no edge in range, avoid with no echo) is NaN,
+    a gap in the plot, never a value the dashboard made up."""
     a = np.asarray(r.plot if r is not None else [], dtype=np.float64).reshape(-1, 4)
     a = a[:: max(1, math.ceil(len(a) / PLOT_POINTS))]  # thin to bound the bytes per update
-    e = _finite_rows(a[:, :2])
-    n = _finite_rows(a[:, [0, 2, 3]])
+    e = _timed_rows(a[:, :2])
+    n = _timed_rows(a[:, [0, 2, 3]])
     return (e[:, 0], e[:, 1]), (n[:, 0], n[:, 1], n[:, 2])
+
+
+def _dots(label: str, colour: str) -> dict:
+    """A uPlot series drawn as points only: uPlot joins a line across NaN, points leave a gap."""
+    dot = {"show": True, "size": 4, "fill": colour, "stroke": colour}
+    return {"label": label, "stroke": colour, "width": 0, "points": dot}
 
 
 class Panel:
@@ -116,7 +127,7 @@ class Panel:
             scales = {"x": {"time": False, "auto": True}, "y": {"auto": True}}
             self.err_plot = gui.add_uplot(
                 e,
-                ({"label": "t (s)"}, {"label": "follow error (m)", "stroke": "blue", "width": 2}),
+                ({"label": "t (s)"}, _dots("follow's error_m (m)", "blue")),
                 scales=scales,
                 title="follow error (m)",
                 aspect=2.0,
@@ -125,8 +136,8 @@ class Panel:
                 n,
                 (
                     {"label": "t (s)"},
-                    {"label": "min sonar (m)", "stroke": "red", "width": 2},
-                    {"label": "clearance (m)", "stroke": "green", "width": 2},
+                    _dots("avoid's nearest_m (m)", "red"),
+                    {"label": "true clearance (m)", "stroke": "green", "width": 2},
                 ),
                 scales=scales,
                 title="nearest obstacle (m)",

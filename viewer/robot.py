@@ -13,13 +13,10 @@ import collections
 import math
 from dataclasses import dataclass, field, replace
 
-from brooks import edges
-from brooks.behaviour import Observation
 from brooks.messages import (
     ArbiterStatus,
     MapPoints,
     MapSnapshot,
-    Odom,
     Pose,
     RobotInfo,
     Sonar,
@@ -32,9 +29,12 @@ PLOT_WINDOW = 60.0
 """s of sim time the live plots cover."""
 TRAIL_LEN = 600
 """Trail samples kept per robot (two minutes of sim time at SAMPLE_DT)."""
-AT_REST = Odom("", 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0, False)  # x y theta v w 0, no stall
-"""The odometry the follow error's Observation carries: none is needed, the edge is measured in
-the robot frame (tick and time come from the sonar)."""
+PLOT_REPORTS = (("follow", "error_m"), ("avoid", "nearest_m"))
+"""(behaviour, reported number) of the two plotted series: follow's own error (m, + too far)
+and avoid's nearest obstacle (m from the body), as their desires reported them."""
+REPORT_AGE = 0.5
+"""s of sim time: a status further behind the sampled Truth than this gives the reported series
+a gap (the arbiter is silent or the stack is stalled), not its old values."""
 MAX_BEHAVIOURS = 32
 """Behaviour rows kept per robot (the arbiter's own limit); the highest priorities win."""
 MAX_PENDING = 64
@@ -62,20 +62,19 @@ def own_services(robot: str, services, robots) -> dict[str, str] | None:
     return out
 
 
-def follow_error(sonar: Sonar, info: RobotInfo | None) -> float:
-    """The follow error of this sweep (``brooks.edges``: the nearest edge's distance from the
-    body minus ``SET_POINT``), m; NaN without an edge within ``DETECT``.
-
-    It needs the robot's RobotInfo (transducer poses, body radius): without it, or when the
-    sweep does not match it, the error is unknown and NaN. This is the dashboard's view of what
-    the follow behaviour corrects (at its default set point and range), shown even while
-    another behaviour wins.
-    """
-    if info is None or len(info.sonar_heading) != len(sonar.ranges):
+def reported(status: ArbiterStatus | None, behaviour: str, name: str) -> float:
+    """The number ``name`` that ``behaviour`` reported with its desire for ``status``'s tick
+    (``Desire.report``, carried in the arbiter's row for it); NaN when there is no status, no
+    row, or the row has no such number (not running, late, or not reporting it)."""
+    if status is None:
         return math.nan
-    obs = Observation.from_messages(info, AT_REST, sonar)
-    near = edges.nearest_edge(obs, info.radius)
-    return edges.follow_error(near) if math.isfinite(near) else math.nan
+    for b in status.behaviours:
+        if b.name == behaviour:
+            for m in b.report:
+                if m.name == name:
+                    return m.value
+            return math.nan
+    return math.nan
 
 
 def _pending() -> collections.deque:
@@ -93,7 +92,8 @@ class RobotState:
     sonar: Sonar | None = None
     status: ArbiterStatus | None = None
     trail: collections.deque = field(default_factory=lambda: collections.deque(maxlen=TRAIL_LEN))
-    plot: collections.deque = field(default_factory=collections.deque)  # (t, err, sonar, clear)
+    plot: collections.deque = field(default_factory=collections.deque)  # see PLOT_REPORTS:
+    # (t s, follow's error_m, avoid's nearest_m, true clearance m), NaN where none
     points: list[float] = field(default_factory=list)  # flat x, y, m: the whole map so far
     lines: list[float] = field(default_factory=list)
     map_seq: int = -1  # last batch applied
@@ -177,10 +177,11 @@ class RobotState:
             return
         self.last_sample_t = msg.t
         self.trail.append((msg.x, msg.y))
-        sonar = self.sonar
-        sonar_min = min(sonar.ranges) if sonar is not None else math.nan
-        err = follow_error(sonar, self.info) if sonar is not None else math.nan
-        self.plot.append((msg.t, err, sonar_min, msg.clearance))
+        status = self.status
+        if status is not None and msg.t - status.t > REPORT_AGE:
+            status = None  # the arbiter fell silent: a gap, not its old numbers
+        err, near = (reported(status, b, name) for b, name in PLOT_REPORTS)
+        self.plot.append((msg.t, err, near, msg.clearance))
         while self.plot and self.plot[0][0] < msg.t - PLOT_WINDOW:
             self.plot.popleft()
 

@@ -3,7 +3,9 @@
 ``StackState.apply(key, msg)`` is the only writer (the feed's worker thread and its asker
 thread, under one lock); the render loop reads copies with ``snapshot()``. Fast lock-step runs
 are sampled, not replayed: only the newest pose, sonar and status are kept, the trail and the
-plots take a sample at most every ``SAMPLE_DT`` s of sim time.
+plots take a sample at most every ``SAMPLE_DT`` s of sim time. The plots' behaviour series are
+what the behaviours reported (``PLOT_REPORTS``: follow's ``error_m``, avoid's ``nearest_m``,
+carried in the arbiter's status rows), a gap (NaN) where they did not.
 
 Runs: every tick-ordered message is judged by a ``brooks.ticks.TickGate`` (one per robot for
 Truth, Sonar, ArbiterStatus and Pose, one for Clock). The simulator's own streams (Truth, Sonar)
@@ -39,13 +41,15 @@ from dataclasses import dataclass, field
 from brooks.viewer.robot import (  # noqa: F401 (the names the dashboard's users import from here)
     MAX_BEHAVIOURS,
     MAX_PENDING,
+    PLOT_REPORTS,
     PLOT_WINDOW,
     REMOVED_S,
+    REPORT_AGE,
     SAMPLE_DT,
     TRAIL_LEN,
     RobotState,
-    follow_error,
     own_services,
+    reported,
 )
 
 from brooks.keys import check_chunk

@@ -85,6 +85,14 @@ ARBITER_SCHEMA = {
                     "active": {"type": "boolean"},
                     "suppressed": {"type": "boolean"},
                     "required": {"type": "boolean"},
+                    "report": {
+                        "type": "array",
+                        "description": "numbers it reported this tick (docs/protocol.md)",
+                        "items": {
+                            "type": "object",
+                            "properties": {"name": {"type": "string"}, "value": {"type": "number"}},
+                        },
+                    },
                     "winner": {"type": "boolean", "description": "its name is the winner"},
                 },
             },

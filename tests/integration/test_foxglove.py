@@ -40,7 +40,8 @@ N = 40
 SUBPROTOCOL = "foxglove.sdk.v1"
 WANTED = ("/r0/arbiter", "/r0/truth", "/world/walls")
 CRUISE_ROW = {"name": "cruise", "priority": 10, "state": "CRUISE", "alive": True, "answered": True,
-              "active": True, "suppressed": False, "required": False, "winner": True}  # fmt: skip
+              "active": True, "suppressed": False, "required": False, "report": [],
+              "winner": True}  # fmt: skip
 
 
 class FoxgloveClient:

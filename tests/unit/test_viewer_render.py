@@ -150,15 +150,18 @@ def test_bad_cli_arguments_exit_2(argv):
     assert exc.value.code == 2
 
 
-def test_plot_arrays_leave_out_nan_and_thin_to_plot_points():
+def test_plot_arrays_keep_nan_as_gaps_and_thin_to_plot_points():
     r = RobotState("r0")
-    r.plot.extend((k * 0.2, math.nan if k % 2 else 0.1, 1.0, 0.5) for k in range(300))
-    (t, err), (t2, sonar, clear) = panel.plot_arrays(r)
-    assert np.isfinite(err).all() and np.isfinite(t).all()
+    gap = range(100, 160)  # 12 s without a report
+    r.plot.extend((k * 0.2, math.nan if k in gap else 0.1, 1.0, 0.5) for k in range(300))
+    (t, err), (t2, near, clear) = panel.plot_arrays(r)
+    assert np.isfinite(t).all() and (err[np.isfinite(err)] == 0.1).all()
+    assert np.isnan(err[(t >= 20.0) & (t < 32.0)]).all() and np.isfinite(err[t >= 32.0]).all()
     assert len(t2) <= panel.PLOT_POINTS and len(t2) >= panel.PLOT_POINTS - 1
-    assert (np.diff(t2) > 0).all()
+    assert (np.diff(t2) > 0).all() and (near == 1.0).all() and (clear == 0.5).all()
     empty = panel.plot_arrays(None)
     assert all(len(a) == 2 for a in empty[0] + empty[1])  # uPlot needs two points
+    assert np.isnan(empty[0][1]).all() and np.isnan(empty[1][1]).all()  # and no made-up value
 
 
 def test_missing_required_behaviour_and_a_silent_arbiter_are_said_in_the_panel():

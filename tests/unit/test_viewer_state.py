@@ -4,15 +4,15 @@ from __future__ import annotations
 
 import math
 
+import pytest
 from brooks.viewer import state as st
 from conftest import status_at, truth_at
 
-from brooks import edges
 from brooks.messages import (
     MapPoints,
     MapSnapshot,
+    Metric,
     RobotInfo,
-    Sonar,
     Truth,
 )
 from brooks.robots import PEOPLEBOT
@@ -51,27 +51,52 @@ def test_plot_keeps_only_the_last_minute():
     assert span > st.PLOT_WINDOW - 1.0
 
 
-def sweep(ranges: list[float]) -> Sonar:
-    return Sonar(robot="r0", tick=0, t=0, ranges=ranges, max_range=5.0)
+def reporting(tick: int, error=None, nearest=None, answered=True):
+    """r0's status for ``tick``: follow and avoid rows reporting what is given."""
+    status = status_at(tick, [("avoid", 70), ("follow", 60)])
+    for row, name, value in (
+        (status.behaviours[0], "nearest_m", nearest),
+        (status.behaviours[1], "error_m", error),
+    ):
+        row.answered = answered
+        row.report = [] if value is None else [Metric(name, value)]
+    return status
 
 
-def test_follow_error_is_the_edges_definition_and_nan_without_an_edge():
-    i = info()
-    ranges = [5.0] * 16
-    assert math.isnan(st.follow_error(sweep(ranges), i))  # no echo at all
-    ranges[0] = 1.0  # transducer 0 at (0.069, 0.136) m looks left (90 degrees)
-    body = math.hypot(0.069, 0.136 + 1.0) - i.radius  # echo's distance from the body, m
-    err = st.follow_error(sweep(ranges), i)
-    assert math.isclose(err, edges.follow_error(body), abs_tol=1e-3)
-    assert math.isclose(err, body - edges.SET_POINT, abs_tol=1e-3)
-    assert math.isnan(st.follow_error(sweep(ranges), None))  # no transducer poses, no radius
-    ranges[0] = 1.5  # 1.3 m from the body: beyond DETECT
-    assert math.isnan(st.follow_error(sweep(ranges), i))
-    ranges = [5.0] * 16
-    ranges[11] = 0.3  # straight back (-170 degrees): outside the edge span
-    assert math.isnan(st.follow_error(sweep(ranges), i))
-    ranges[3] = 0.3  # ahead (10 degrees): within the span, an edge like any other
-    assert st.follow_error(sweep(ranges), i) < 0
+def test_plots_show_what_follow_and_avoid_reported_and_gaps_where_they_did_not():
+    s = st.StackState()
+    s.apply("k", truth(0, clearance=0.9))  # no status yet: gaps
+    s.apply("k", reporting(1, error=-0.07, nearest=0.42))
+    s.apply("k", truth(2, clearance=0.8))
+    s.apply("k", reporting(3, error=None, nearest=0.4))  # follow IDLE: no error this tick
+    s.apply("k", truth(4, clearance=0.7))
+    s.apply("k", reporting(5, answered=False))  # neither answered in time
+    s.apply("k", truth(6))
+    s.apply("k", truth(12))  # the arbiter silent for 0.7 s (> REPORT_AGE): gaps
+    s.apply("k", reporting(13, error=0.05, nearest=0.3))
+    s.apply("k", truth(14, clearance=0.6))
+    rows = list(s.snapshot().robots["r0"].plot)
+    nan = math.nan
+    want = [
+        (0.0, nan, nan, 0.9),
+        (0.2, -0.07, 0.42, 0.8),
+        (0.4, nan, 0.4, 0.7),
+        (0.6, nan, nan, 1.0),
+        (1.2, nan, nan, 1.0),
+        (1.4, 0.05, 0.3, 0.6),
+    ]
+    assert len(rows) == len(want)
+    for got, exp in zip(rows, want, strict=True):
+        assert got == pytest.approx(exp, nan_ok=True)
+
+
+def test_reported_reads_one_behaviours_number_by_name():
+    status = reporting(3, error=0.1, nearest=0.5)
+    assert st.reported(status, "follow", "error_m") == 0.1
+    assert st.reported(status, "avoid", "nearest_m") == 0.5
+    assert math.isnan(st.reported(status, "avoid", "error_m"))  # not its number
+    assert math.isnan(st.reported(status, "wander", "error_m"))  # no such row
+    assert math.isnan(st.reported(None, "follow", "error_m"))
 
 
 def test_late_joiner_holds_batches_until_the_snapshot_then_appends_newer_ones():
