@@ -4,8 +4,8 @@ Services take a ``BusConfig`` (where the router is, which namespace); ``open_ses
 into a session. ``Inbox`` decodes samples on Zenoh's thread into a queue and counts and logs
 what it rejects, so a malformed message never reaches a service's logic. Every caller writes
 ``from brooks import bus`` and ``bus.X``; the parts live in ``config`` (flags, Zenoh config,
-sessions, publishers), ``inbox``, ``query`` (ask and answer), ``liveliness`` and ``auth``
-(credentials, access control).
+sessions, publishers), ``inbox``, ``query`` (ask and answer), ``liveliness``, ``auth``
+(credentials, access control) and ``reach`` (an operator tool finding a running stack).
 """
 
 from brooks.bus import auth
@@ -40,6 +40,7 @@ from brooks.bus.query import (
     request,
     serve,
 )
+from brooks.bus.reach import connected, default_credentials, listening, open_operator
 from brooks.codec import DecodeError, decode, encode
 
 __all__ = [
@@ -62,11 +63,15 @@ __all__ = [
     "auth",
     "bus_from_args",
     "client_bus",
+    "connected",
     "decode",
+    "default_credentials",
     "encode",
     "fetch",
     "fetch_until",
     "join_robot",
+    "listening",
+    "open_operator",
     "open_session",
     "peer_bus",
     "publisher",

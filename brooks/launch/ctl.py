@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import socket
 import sys
 import threading
 from dataclasses import replace
@@ -30,24 +29,6 @@ class NoRouter(Exception):
     """No Zenoh router answered at the configured endpoints."""
 
 
-def listening(endpoints: list[str]) -> bool:
-    """False only when every endpoint is plain TCP and refuses a connection at once (no
-    router there: say so now, not after a connect timeout); True otherwise."""
-    for endpoint in endpoints:
-        proto, _, address = endpoint.partition("/")
-        host, _, port = address.split("#")[0].rpartition(":")
-        if proto != "tcp" or not port.isdigit():
-            return True
-        try:
-            socket.create_connection((host.strip("[]"), int(port)), timeout=0.5).close()
-            return True
-        except ConnectionRefusedError:
-            continue
-        except OSError:  # unreachable, timed out, unresolved: let Zenoh say
-            return True
-    return False
-
-
 def call(
     bus_config: bus.BusConfig,
     req: SupervisorRequest,
@@ -60,7 +41,7 @@ def call(
     Raises NoRouter if the router cannot be reached within ``bus_config.connect_timeout``.
     ``fallback``: credentials found by default, not asked for; if the router refuses them,
     try once without (an ``--insecure`` stack, while a locked one's folder lies around)."""
-    if not listening(bus_config.connect):
+    if not bus.listening(bus_config.connect):
         raise NoRouter("nothing listens there")
     try:
         session = bus.open_session(bus_config)
@@ -176,9 +157,7 @@ def _run(
         args.connect = [f"tcp/127.0.0.1:{args.port}"]
     cfg = bus.bus_from_args(args, parser)
     cfg.connect_timeout = CONNECT_TIMEOUT_S
-    fallback = cfg.credentials is None
-    if fallback and bus.auth.has_secret(bus.auth.default_dir(cfg.namespace), "operator"):
-        cfg.credentials = str(bus.auth.default_dir(cfg.namespace))  # the one `brooks up` made
+    fallback = bus.default_credentials(cfg, "operator")
 
     params = list(getattr(args, "param", None) or [])
     try:

@@ -24,13 +24,11 @@ import queue
 import sys
 import threading
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import zenoh
 
 from brooks import bus, node
-from brooks.launch.ctl import listening
 from brooks.logs import clip
 from brooks.messages import MapSnapshot, RobotInfo, WorldInfo
 from brooks.recording import REPLY, RecordingWriter, reason
@@ -166,37 +164,6 @@ class Replies:
         return None
 
 
-def connected(session) -> bool:
-    """Does ``session`` reach a router or a peer? (A peer-mode session opens even when its
-    one link was refused, say for credentials an open router does not take.)"""
-    info = session.info
-    return bool(list(info.routers_zid()) or list(info.peers_zid()))
-
-
-def open_bus(cfg: bus.BusConfig, fallback: bool):
-    """A session on ``cfg``'s router, or None when none is reachable (``fallback``: the
-    credentials were found by default: if they are refused, try once without, for an
-    ``--insecure`` stack)."""
-    if not listening(cfg.connect):
-        return None
-    try:
-        session = bus.open_session(cfg)
-    except bus.CredentialsError:
-        raise
-    except Exception:  # zenoh.ZError: nothing answered in time, or the login was refused
-        session = None
-    if session is not None and (connected(session) or not (fallback and cfg.credentials)):
-        return session
-    if session is not None:
-        session.close()
-    if not (fallback and cfg.credentials):
-        return None
-    try:
-        return bus.open_session(replace(cfg, credentials=None))
-    except Exception:
-        return None
-
-
 def main(
     cfg: bus.BusConfig,
     out: Path,
@@ -207,7 +174,7 @@ def main(
 ) -> int:
     """Record until ``stop`` is set; 0 once the file is closed cleanly."""
     try:
-        session = open_bus(cfg, fallback)
+        session = bus.open_operator(cfg, fallback)
     except bus.CredentialsError as exc:
         print(f"brooks record: {exc}", file=sys.stderr, flush=True)
         return 1
@@ -322,9 +289,7 @@ def cli(argv: list[str]) -> int:
     if args.no_clobber:
         out = unclobbered(out)
     cfg.connect_timeout = CONNECT_TIMEOUT_S
-    fallback = cfg.credentials is None
-    if fallback and bus.auth.has_secret(bus.auth.default_dir(cfg.namespace), "viewer"):
-        cfg.credentials = str(bus.auth.default_dir(cfg.namespace))  # the one `brooks up` made
+    fallback = bus.default_credentials(cfg, "viewer")
     return node.run(args, main, cfg, out, patterns, args.progress, fallback=fallback)
 
 

@@ -40,7 +40,7 @@ import zenoh
 
 from brooks import bus, node
 from brooks.codec import DecodeError, decode
-from brooks.launch.record import CONNECT_TIMEOUT_S, open_bus, parse_keys
+from brooks.launch.record import CONNECT_TIMEOUT_S, parse_keys
 from brooks.logs import clip
 from brooks.recording import (
     PUB,
@@ -250,7 +250,7 @@ def main(
     """Replay ``rec`` onto ``cfg``'s bus; 0 when every message went out (and, in lock-step,
     every tick was answered in time). ``fallback``: the credentials were found by default."""
     try:
-        session = open_bus(cfg, fallback)
+        session = bus.open_operator(cfg, fallback)
     except bus.CredentialsError as exc:
         print(f"brooks replay: {exc}", file=sys.stderr)
         return 1
@@ -385,9 +385,7 @@ def cli(argv: list[str]) -> int:
         print(f"brooks replay: {exc}", file=sys.stderr)
         return 1
     cfg.connect_timeout = CONNECT_TIMEOUT_S
-    fallback = cfg.credentials is None
-    if fallback and bus.auth.has_secret(bus.auth.default_dir(cfg.namespace), "sim"):
-        cfg.credentials = str(bus.auth.default_dir(cfg.namespace))  # the one `brooks up` made
+    fallback = bus.default_credentials(cfg, "sim")
     return node.run(args, main, cfg, rec, args, fallback=fallback)
 
 

@@ -20,11 +20,10 @@ import argparse
 import logging
 import os
 import queue
-import socket
 import sys
 import threading
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 from brooks.services.foxglove import shapes
@@ -130,44 +129,6 @@ class Bridge:
         )
 
 
-def refused(endpoints: list[str]) -> bool:
-    """True only when every endpoint is plain TCP and refuses a connection at once: no router
-    there, so say so now rather than after the connect timeout (``brooks.launch.ctl``'s rule;
-    a service may not import the launch floor)."""
-    for endpoint in endpoints:
-        proto, _, address = endpoint.partition("/")
-        host, _, port = address.split("#")[0].rpartition(":")
-        if proto != "tcp" or not port.isdigit():
-            return False
-        try:
-            socket.create_connection((host.strip("[]"), int(port)), timeout=0.5).close()
-            return False
-        except ConnectionRefusedError:
-            continue
-        except OSError:  # unreachable, timed out, unresolved: let Zenoh say
-            return False
-    return bool(endpoints)
-
-
-def open_bus(cfg: bus.BusConfig, fallback: bool):
-    """A session on ``cfg``'s router, or None when none answers within its connect timeout
-    (``fallback``: the credentials were found by default: try once without, for an
-    ``--insecure`` stack)."""
-    if refused(cfg.connect):
-        return None
-    try:
-        return bus.open_session(cfg)
-    except bus.CredentialsError:
-        raise
-    except Exception:  # zenoh.ZError: nothing answered in time, or the login was refused
-        if not (fallback and cfg.credentials):
-            return None
-        try:
-            return bus.open_session(replace(cfg, credentials=None))
-        except Exception:
-            return None
-
-
 def say(text: str) -> None:
     """One line for the user, on stderr."""
     print(f"brooks foxglove: {text}", file=sys.stderr, flush=True)
@@ -183,7 +144,7 @@ def main(
     be bound or the MCAP file cannot be opened."""
     stop = stop or threading.Event()
     try:
-        session = open_bus(bus_cfg, fallback)
+        session = bus.open_operator(bus_cfg, fallback)
     except bus.CredentialsError as exc:
         say(str(exc))
         return 1
@@ -283,10 +244,7 @@ def cli(argv: list[str]) -> int:
     bus_cfg = bus.bus_from_args(args, parser)
     if bus_cfg.connect_timeout is None:
         bus_cfg.connect_timeout = CONNECT_TIMEOUT_S
-    fallback = bus_cfg.credentials is None
-    default = bus.auth.default_dir(bus_cfg.namespace)
-    if fallback and bus.auth.has_secret(default, "viewer"):
-        bus_cfg.credentials = str(default)  # the folder `brooks up` made
+    fallback = bus.default_credentials(bus_cfg, "viewer")
     options = FoxgloveOptions(
         host=args.host,
         port=None if args.no_server else args.port,
