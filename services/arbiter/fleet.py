@@ -68,9 +68,9 @@ class ArbiterFleet:
     def drop(self, robot: str, handle) -> None:
         """Stop arbitrating for ``robot``: tokens first, then the node."""
         anode, live, pubs, held = handle
+        held.close()
         self.dispatch.remove(robot)
         self.nodes = {r: n for r, n in self.nodes.items() if r != robot}
-        held.close()
         anode.close()
         live.undeclare()
         for pub in pubs:

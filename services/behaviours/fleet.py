@@ -79,8 +79,8 @@ class BehaviourFleet:
     def drop(self, robot: str, handle) -> None:
         """Stop serving ``robot``: tokens first (the arbiter stops waiting), then the node."""
         bnode, pub, held = handle
-        self.dispatch.remove(robot)
         held.close()
+        self.dispatch.remove(robot)
         bnode.close()
         bnode.behaviour.terminate()
         pub.undeclare()

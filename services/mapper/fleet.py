@@ -66,8 +66,8 @@ class MapperFleet:
     def drop(self, robot: str, handle) -> None:
         """Stop mapping ``robot``: its token, its store and its publishers go."""
         mnode, held = handle
-        self.dispatch.remove(robot)
         held.close()
+        self.dispatch.remove(robot)
         log.info("mapper %s stopping: %s", robot, mnode.summary(self.inbox.rejected))
         mnode.close()
         for pub in mnode.pubs.values():
