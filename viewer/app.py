@@ -43,7 +43,7 @@ class ViewerOptions:
     port: int = 8080  # 0 = any free port; viser silently moves on from a busy one
     rate: float = 10.0  # Hz, scene and panel updates sent to browsers
     follow_rate: float = 5.0  # Hz, camera moves while following a robot
-    point_size: float = 0.03  # m, map point size
+    point_size: float = 0.03  # m, largest map point size (denser maps draw smaller)
 
 
 def place_camera(client: viser.ClientHandle, scene: Scene, follow: tuple | None = None) -> None:
@@ -199,7 +199,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--point-size",
         type=node.number(float, 0, 1, open_low=True),
         default=0.03,
-        help="map point size, m, in (0, 1]",
+        help="largest map point size, m, in (0, 1] (denser maps draw smaller)",
     )
     return p
 

@@ -2,8 +2,10 @@
 
 ``Scene.update(snap)`` is called by the render loop (at most ``--rate`` Hz) and sends only what
 changed: a robot is a moved frame, sonar rays are 16 segments, the map grows by append-only
-point-cloud chunks (the whole cloud is never re-sent), and wall lines are re-sent only when the
-mapper's list changes. Each layer is a frame node whose visibility the panel toggles.
+point-cloud chunks, thinned and styled by density (``brooks.viewer.maplayer``), and wall lines
+are re-sent only when the mapper's list changes. The true walls are drawn on top (3 px, blue),
+so the learned map never hides them. Each layer is a frame node whose visibility the panel
+toggles ("true walls", "map points", "map lines" among them).
 """
 
 from __future__ import annotations
@@ -13,18 +15,26 @@ import time
 
 import numpy as np
 import viser
+from brooks.viewer.maplayer import LINES as LINES  # re-exported: tests count its pixels
+from brooks.viewer.maplayer import POINTS as POINTS
+from brooks.viewer.maplayer import MapLayer, segments
 from brooks.viewer.state import Snapshot
 
 WALL = (0, 90, 255)
+WALL_PX = 3.0
+"""True wall width, screen px (readable at any zoom and on big maps)."""
+WALL_Z = 0.05
+"""m: above the map's points and lines, so the true walls stay visible under the map."""
 ROBOT = (255, 120, 0)
 POSE = (0, 200, 220)
 TRAIL = (255, 190, 120)
-POINTS = (200, 0, 200)
-LINES = (110, 0, 110)
 NEAR, FAR = np.array([230, 30, 30]), np.array([60, 180, 60])
 """Sonar ray colours at zero range and at max range (linear in between)."""
 
-LAYERS = ("grid", "walls", "robots", "pose", "trail", "sonar", "points", "lines")
+LAYERS = ("grid", "true walls", "robots", "pose", "trail", "sonar", "map points", "map lines")
+"""The panel's layer checkboxes, in order."""
+NODE = {"true walls": "walls", "map points": "points", "map lines": "lines"}
+"""Scene-graph root of a layer whose label is not its node name."""
 FOV = math.radians(35.0)
 """Vertical field of view of the top-down camera, rad (small, so the view is nearly flat)."""
 TRAIL_PERIOD = 1.0
@@ -36,12 +46,6 @@ FOLLOW_HEIGHT = 8.0
 def wxyz_z(theta: float) -> tuple[float, float, float, float]:
     """Quaternion (w, x, y, z) of a rotation by ``theta`` rad about +z."""
     return (math.cos(theta / 2), 0.0, 0.0, math.sin(theta / 2))
-
-
-def segments(flat: list[float], z: float = 0.0) -> np.ndarray:
-    """Flat ``[x1, y1, x2, y2, ...]`` to viser's (N, 2, 3) segment array."""
-    a = np.asarray(flat, dtype=np.float32).reshape(-1, 2, 2)
-    return np.concatenate([a, np.full((len(a), 2, 1), z, np.float32)], axis=2)
 
 
 def circle(radius: float, n: int = 24) -> np.ndarray:
@@ -89,16 +93,10 @@ class RobotNodes:
         self.trail_sent = -math.inf  # time.monotonic() of the last trail send
         self.sonar = None
         self.sonar_tick = -1
-        self.epoch = -1  # map epoch drawn; a new epoch (reset, resync) redraws from scratch
-        self.epoch_frame = None
-        self.chunks = 0  # point-cloud chunks drawn in this epoch
-        self.drawn = 0  # coordinates of the map drawn so far
-        self.lines = None
-        self.lines_key = None
 
     def remove(self) -> None:
-        """Take every node of this robot out of the scene."""
-        for node in (self.body, self.pose, self.trail, self.sonar, self.epoch_frame, self.lines):
+        """Take every node of this robot out of the scene (its map is the MapLayer's)."""
+        for node in (self.body, self.pose, self.trail, self.sonar):
             if node is not None:
                 node.remove()
 
@@ -109,14 +107,22 @@ class Scene:
     def __init__(self, server: viser.ViserServer, point_size: float = 0.03):
         self.server = server
         self.scene = server.scene
-        self.point_size = point_size
+        self.point_size = point_size  # m, the largest map point (denser maps draw smaller)
         self.scene.set_up_direction("+z")
-        self.layers = {name: self.scene.add_frame(f"/{name}", show_axes=False) for name in LAYERS}
+        self.layers = {
+            name: self.scene.add_frame(f"/{NODE.get(name, name)}", show_axes=False)
+            for name in LAYERS
+        }
+        self.map = MapLayer(self.scene, point_size)
         self._grid(-20.0, -20.0, 20.0, 20.0)
         self.robots: dict[str, RobotNodes] = {}
         self.world_name = None
         self.walls: list[float] = []
-        self.chunks_sent = 0
+
+    @property
+    def chunks_sent(self) -> int:
+        """Map point chunks sent so far, over all robots and epochs."""
+        return self.map.chunks_sent
 
     def set_visible(self, layer: str, visible: bool) -> None:
         """Show or hide one of the ``LAYERS`` (the panel's layer checkboxes)."""
@@ -126,20 +132,23 @@ class Scene:
         """(x, y, height) m of a top-down camera that sees all the walls."""
         return view_height(self.walls)
 
-    def update(self, snap: Snapshot) -> None:
-        """Bring the scene up to date with ``snap`` (called from the render loop only)."""
+    def update(self, snap: Snapshot, now: float | None = None) -> None:
+        """Bring the scene up to date with ``snap`` (called from the render loop only; ``now``
+        is time.monotonic() unless a test gives it)."""
+        now = time.monotonic() if now is None else now
         with self.server.atomic():
             if snap.world is not None and snap.world.name != self.world_name:
                 self._walls(snap.world)
             for name in [n for n in self.robots if n not in snap.robots]:
                 self.robots.pop(name).remove()  # the world no longer lists it
+                self.map.remove(name)
             for name, r in snap.robots.items():
                 nodes = self.robots.get(name)
                 if nodes is None:
                     radius = r.info.radius if r.info is not None else 0.34
                     nodes = self.robots[name] = RobotNodes(self.scene, name, radius)
                 self._robot(nodes, r)
-                self._map(nodes, r)
+                self.map.update(name, r, now)
 
     def _grid(self, x0: float, y0: float, x1: float, y1: float) -> None:
         """A 1 m grid (5 m sections) on whole metres covering [x0, x1] x [y0, y1] plus 2 m."""
@@ -158,17 +167,28 @@ class Scene:
     def _walls(self, world) -> None:
         self.world_name = world.name
         self.walls = list(world.walls)
+        self.map.set_world(world.walls or world.points)
         if world.walls:
             a = np.asarray(world.walls).reshape(-1, 2)
             self._grid(*a.min(axis=0), *a.max(axis=0))
             self.scene.add_line_segments(
-                "/walls/w", segments(world.walls, 0.01), WALL, thickness=0.06
+                "/walls/w",
+                segments(world.walls, WALL_Z),
+                WALL,
+                thickness=WALL_PX,
+                thickness_units="screen",
             )
         if world.points:
             pts = np.asarray(world.points, dtype=np.float32).reshape(-1, 2)
-            xyz = np.concatenate([pts, np.zeros((len(pts), 1), np.float32)], axis=1)
+            xyz = np.concatenate([pts, np.full((len(pts), 1), WALL_Z, np.float32)], axis=1)
             self.scene.add_point_cloud(
-                "/walls/p", xyz, WALL, point_size=0.06, point_shading="flat", precision="float32"
+                "/walls/p",
+                xyz,
+                WALL,
+                point_size=0.04,
+                point_shape="circle",
+                point_shading="flat",
+                precision="float32",
             )
 
     def _robot(self, nodes: RobotNodes, r) -> None:
@@ -223,42 +243,3 @@ class Scene:
             if r.truth is not None:
                 nodes.sonar.position = (r.truth.x, r.truth.y, 0.0)
                 nodes.sonar.wxyz = wxyz_z(r.truth.theta)
-
-    def _map(self, nodes: RobotNodes, r) -> None:
-        name = nodes.robot
-        if r.map_epoch != nodes.epoch:
-            if nodes.epoch_frame is not None:
-                nodes.epoch_frame.remove()  # drops every chunk of the old map with it
-            nodes.epoch = r.map_epoch
-            nodes.epoch_frame = self.scene.add_frame(
-                f"/points/{name}/e{nodes.epoch}", show_axes=False
-            )
-            nodes.drawn = 0
-            nodes.chunks = 0
-        if r.n_points > nodes.drawn:
-            new = np.asarray(r.points[nodes.drawn : r.n_points], dtype=np.float32).reshape(-1, 2)
-            xyz = np.concatenate([new, np.full((len(new), 1), 0.02, np.float32)], axis=1)
-            self.scene.add_point_cloud(
-                f"/points/{name}/e{nodes.epoch}/c{nodes.chunks}",
-                xyz,
-                POINTS,
-                point_size=self.point_size,
-                point_shading="flat",
-            )
-            nodes.chunks += 1
-            self.chunks_sent += 1
-            nodes.drawn = r.n_points
-        key = (len(r.lines), tuple(r.lines[-4:]))
-        if key != nodes.lines_key:
-            nodes.lines_key = key
-            if r.lines:
-                seg = segments(r.lines, 0.015)
-                if nodes.lines is None:
-                    nodes.lines = self.scene.add_line_segments(
-                        f"/lines/{name}", seg, LINES, thickness=0.04
-                    )
-                else:
-                    nodes.lines.points = seg
-            elif nodes.lines is not None:
-                nodes.lines.remove()
-                nodes.lines = None

@@ -29,28 +29,29 @@ def test_map_points_are_appended_as_chunks_and_a_new_epoch_starts_over(server):
     )
     r.points = [0.0, 0.0, 1.0, 1.0]
     r.n_points = 4
-    scene.update(snap(r, 1))
-    nodes = scene.robots["r0"]
-    assert scene.chunks_sent == 1 and nodes.drawn == 4
+    scene.update(snap(r, 1), now=0.0)
+    nodes, m = scene.robots["r0"], scene.map.maps["r0"]
+    assert scene.chunks_sent == 1 and m.drawn == 4 and m.n_drawn == 2
     assert tuple(nodes.body.position) == (1.0, 2.0, 0.02)
-    scene.update(snap(r, 2))  # nothing new: nothing sent
+    scene.update(snap(r, 2), now=1.0)  # nothing new: nothing sent
     assert scene.chunks_sent == 1
     r.points = r.points + [2.0, 2.0]
     r.n_points = 6
-    scene.update(snap(r, 3))
-    assert scene.chunks_sent == 2 and nodes.chunks == 2 and nodes.drawn == 6
-    old_frame = nodes.epoch_frame
+    scene.update(snap(r, 3), now=2.0)
+    assert scene.chunks_sent == 2 and len(m.chunks) == 2 and m.drawn == 6
+    old_frame = m.frame
     r.map_epoch += 1  # reset or resync: the old chunks go with their frame
     r.points, r.n_points = [5.0, 5.0], 2
-    scene.update(snap(r, 4))
-    assert nodes.epoch_frame is not old_frame and nodes.chunks == 1 and nodes.drawn == 2
+    scene.update(snap(r, 4), now=3.0)
+    m = scene.map.maps["r0"]
+    assert m.frame is not old_frame and len(m.chunks) == 1 and m.drawn == 2
 
 
 def test_layer_toggle_hides_the_layer_frame(server):
     scene = Scene(server)
     scene.set_visible("sonar", False)
     assert scene.layers["sonar"].visible is False
-    assert scene.layers["walls"].visible is True
+    assert scene.layers["true walls"].visible is True
 
 
 def test_a_robot_the_state_no_longer_has_leaves_the_scene(server):
