@@ -53,8 +53,8 @@ def point_style(drawn: int, area: float, size_max: float) -> tuple[float, tuple[
     The rule: ``d = drawn / area``; size = ``SPACING / sqrt(d)`` clipped to [SIZE_MIN,
     size_max] and rounded to 5 mm (so the size moves in steps, not every chunk); the tint keeps
     1.0 of POINTS below DENSE[0] points/m², PALEST of it from DENSE[1] up, log-linear between,
-    rounded to 0.1. On the arena (48 m²): 10k drawn points give 0.035 m (capped by size_max) at
-    tint 0.85; 26k give 0.02 m at tint 0.6.
+    rounded to 0.1. On the arena (48 m², size_max 0.03 m): 9,077 drawn points (the test's 10k
+    map) give 0.03 m at tint 0.9; 26,000 give 0.015 m at 0.7; 65,845 (its 150k map) 0.01 m at 0.5.
     """
     d = max(drawn, 1) / max(area, 1e-6)
     size = min(max(SPACING / math.sqrt(d), SIZE_MIN), max(size_max, SIZE_MIN))
