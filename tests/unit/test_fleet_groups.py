@@ -176,3 +176,18 @@ def test_the_child_stops_once_no_member_runs(sup):
     sup.start("wander.r1")
     assert len(children("fleet-wander")) == 2
     assert set(units(sup, "fleet-wander")) == {"r1"}
+
+
+def test_the_dashboard_reads_a_fleet_table_per_robot(sup):
+    from brooks.viewer.robot import own_services
+
+    sup.kill("follow.r1")
+    robots = {"r0", "r1", "r2"}
+    rows = sup.table()
+    assert own_services("r1", rows, robots) == {
+        "avoid": "running",
+        "follow": "stopped",
+        "wander": "running",
+    }
+    assert own_services("r0", rows, robots)["follow"] == "running"
+    assert own_services("r2", rows, robots)["follow"] == "running"
