@@ -89,13 +89,20 @@ def drive(stack: UpStack, url: str):
             other.goto(url)
             other.wait_for_selector("text=/winner: /", timeout=60_000)
             other.close()
-            # both live plots hold finite data (uPlot's test hook in viser's client)
+            # both live plots hold data on a finite time axis (uPlot's test hook in viser's
+            # client); a value a behaviour did not report is NaN, a gap; some reported value
+            # (series 1 of each plot: follow's error_m, avoid's nearest_m) is shown
             lengths = page.evaluate(
                 """() => Object.values(window.__viserTestpoints?.uplots ?? {}).map(
-                       u => u.chart.data.every(s => Array.from(s).every(Number.isFinite))
+                       u => Array.from(u.chart.data[0]).every(Number.isFinite)
                             ? u.chart.data[0].length : -1)"""
             )
             assert len(lengths) == 2 and min(lengths) >= 2, lengths
+            page.wait_for_function(
+                """() => Object.values(window.__viserTestpoints?.uplots ?? {}).some(
+                       u => Array.from(u.chart.data[1]).some(Number.isFinite))""",
+                timeout=30_000,
+            )
             page.get_by_role("button", name="kill wander").click()
             page.wait_for_function(
                 """() => [...document.querySelectorAll('tr')].some(
