@@ -73,6 +73,29 @@ def plot_arrays(r) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:
     return (e[:, 0], e[:, 1]), (n[:, 0], n[:, 1], n[:, 2])
 
 
+Y_STEP = 0.1
+"""m: a plot's y range is its values' range rounded out to this, so it changes (and is re-sent)
+rarely."""
+
+
+def plot_scales(series) -> dict:
+    """uPlot scales for one plot: x automatic; y the finite values of ``series`` (the y arrays)
+    rounded out to ``Y_STEP`` with at least half a step of margin. uPlot's automatic y range
+    breaks when a series starts with NaN (nothing is drawn; checked in Debian's Chromium), and a
+    gap at the start is common (follow has no edge yet), so the range is set here; automatic
+    when nothing is finite (an empty plot)."""
+    values = np.concatenate([np.asarray(s, dtype=np.float64) for s in series])
+    values = values[np.isfinite(values)]
+    if not len(values):
+        return {"x": {"time": False, "auto": True}, "y": {"auto": True}}
+    lo = Y_STEP * math.floor(values.min() / Y_STEP - 0.5)
+    hi = Y_STEP * math.ceil(values.max() / Y_STEP + 0.5)
+    return {
+        "x": {"time": False, "auto": True},
+        "y": {"auto": False, "range": (round(lo, 6), round(hi, 6))},
+    }
+
+
 def _dots(label: str, colour: str) -> dict:
     """A uPlot series drawn as points only: uPlot joins a line across NaN, points leave a gap."""
     dot = {"show": True, "size": 4, "fill": colour, "stroke": colour}
@@ -145,6 +168,7 @@ class Panel:
             )
         self._plot_sent = -math.inf
         self._plot_version = -1  # the snapshot version the plots were last sent from
+        self._scales: dict[int, dict] = {}  # id(plot) -> the scales last sent
         with gui.add_folder("Layers"):
             for layer in LAYERS:
                 box = gui.add_checkbox(layer, initial_value=True)
@@ -253,9 +277,11 @@ class Panel:
         fresh = snap.version != self._plot_version  # a silent stack's redraw re-sends nothing
         if fresh and now - self._plot_sent >= PLOT_PERIOD and r is not None and len(r.plot) >= 2:
             self._plot_sent, self._plot_version = now, snap.version
-            e, n = plot_arrays(r)
-            self.err_plot.data = e
-            self.near_plot.data = n
+            for plot, data in zip((self.err_plot, self.near_plot), plot_arrays(r), strict=True):
+                plot.data = data
+                scales = plot_scales(data[1:])
+                if scales != self._scales.get(id(plot)):
+                    self._scales[id(plot)] = plot.scales = scales
 
     def _behaviour_controls(self, names: list[str]) -> None:
         """Kill / start / restart buttons for ``names``, folders of others removed; the swap

@@ -164,6 +164,20 @@ def test_plot_arrays_keep_nan_as_gaps_and_thin_to_plot_points():
     assert np.isnan(empty[0][1]).all() and np.isnan(empty[1][1]).all()  # and no made-up value
 
 
+def test_plot_scales_set_the_y_range_from_finite_values_rounded_out():
+    nan = math.nan
+    s = panel.plot_scales([np.array([nan, nan, -0.07, 0.12])])  # a gap first: uPlot's auto fails
+    assert s["y"] == {"auto": False, "range": (-0.2, 0.2)}
+    assert s["x"] == {"time": False, "auto": True}
+    two = panel.plot_scales([np.array([nan, 0.42]), np.array([0.31, 1.55])])
+    assert two["y"]["range"] == (0.2, 1.6)  # both series; half a step (0.05 m) of margin at least
+    assert panel.plot_scales([np.array([nan, nan])])["y"] == {"auto": True}  # nothing reported
+    for v in (0.15, 0.0, -0.3, 2.0):
+        lo, hi = panel.plot_scales([np.array([v, v])])["y"]["range"]
+        assert lo <= v - panel.Y_STEP / 2 + 1e-9 and hi >= v + panel.Y_STEP / 2 - 1e-9
+        assert hi - lo <= 3 * panel.Y_STEP + 1e-9
+
+
 def test_missing_required_behaviour_and_a_silent_arbiter_are_said_in_the_panel():
     r = RobotState("r0")
     r.status = ArbiterStatus(
