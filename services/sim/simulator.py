@@ -213,8 +213,9 @@ class Simulator:
         robots = list(self.robots.values())
         self._poses = poses = np.array([r.pose for r in robots])
         w = self.world
+        reach = self.config.sonar.max_range + self.sonar_model.ring
         self._ranges = self.sonar_model.ranges(
-            poses, self._radii, w.walls, w.points, w.point_radius, self.rng
+            poses, self._radii, w.walls, w.points, w.point_radius, self.rng, w.sonar_index(reach)
         )
         self._clearance = None  # computed when first asked: the sonar can leave before it
         self._index = {r.name: i for i, r in enumerate(robots)}

@@ -15,6 +15,12 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from brooks.services.sim.cull import (
+    beam_circle_pairs,
+    cast_wall_pairs,
+    ray_pairs,
+    robot_buckets,
+)
 from brooks.services.sim.world import Segments
 
 CHUNK = 400_000
@@ -170,12 +176,15 @@ class SonarModel:
         self.count = len(ring)
         offsets = params.offsets()
         self.k = len(offsets)
+        self.offsets = offsets
         self._rx = np.repeat(ring[:, 0], self.k)
         self._ry = np.repeat(ring[:, 1], self.k)
         self._ang = (ring[:, 2:3] + offsets[None, :]).ravel()
         self._cos_max = math.cos(params.max_incidence)
         self._axis = ring[:, 2]
         self._half = float(np.abs(offsets).max())
+        self.ring = float(np.hypot(ring[:, 0], ring[:, 1]).max()) if len(ring) else 0.0
+        """m: the furthest transducer from the robot centre."""
 
     def rays(self, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Ray origins and unit directions, (N*T*K, 2) each, for robots at ``poses`` (N, 3)."""
@@ -202,35 +211,40 @@ class SonarModel:
         points: np.ndarray,
         point_radius: float,
         rng: np.random.Generator,
+        index=None,
     ) -> np.ndarray:
         """Ranges (N, T), m from each transducer face, for robots at ``poses`` with ``radii``.
 
         Obstacles: wall ``segments`` (S, 4), DATA ``points`` (P, 2), the other robots' bodies.
+        ``index`` (a ``cull.SonarIndex`` of these walls and points): try only the obstacles
+        within reach of each robot, with the same results; None tries all of them.
         """
         params = self.params
         n, nt, k = len(poses), self.count, self.k
         o, d = self.rays(poses)
-        best, cos_inc = cast_segments(o, d, segments)
+        if index is not None and index.cull_walls(n):
+            best, cos_inc = cast_wall_pairs(o, d, nt * k, segments, index.walls, poses[:, :2])
+        else:
+            best, cos_inc = cast_segments(o, d, segments)
         specular = None
         if n > 1 or len(points):
-            centres, rad, owner = poses[:, :2], radii, np.arange(n)
-            if len(points):
-                near = _points_near(points, poses[:, :2], params.max_range + 1.0)
-                centres = np.concatenate([centres, near])
-                rad = np.concatenate([rad, np.full(len(near), point_radius)])
-                owner = np.concatenate([owner, np.full(len(near), -1)])
-            g, c = cone_pairs(
-                o[::k],
-                self.axes(poses),
-                self._half,
-                np.repeat(np.arange(n), nt),
-                centres,
-                rad,
-                owner,
-                params.max_range,
-            )
-            ray = (g[:, None] * k + np.arange(k)[None, :]).ravel()
-            t_c, c_c, k_c = cast_circles(o, d, ray, np.repeat(c, k), centres, rad)
+            limit = None
+            if index is None:
+                centres, rad, owner, g, c = self._brute_pairs(o, poses, radii, points, point_radius)
+            else:
+                centres, rad, owner, g, c, limit = self._culled_pairs(
+                    o, d, best, poses, radii, points, point_radius, index
+                )
+            if index is None:
+                ray = (g[:, None] * k + np.arange(k)[None, :]).ravel()
+                c = np.repeat(c, k)
+            else:  # only the rays that can meet each circle, and not behind a known echo
+                ray, c = ray_pairs(o[::k], self.axes(poses), self.offsets, g, c, centres, rad)
+                if limit is not None:
+                    v = centres[c] - o[ray]
+                    keep = np.sqrt(v[:, 0] * v[:, 0] + v[:, 1] * v[:, 1]) - rad[c] <= limit[ray]
+                    ray, c = ray[keep], c[keep]
+            t_c, c_c, k_c = cast_circles(o, d, ray, c, centres, rad)
             closer = t_c < best
             best = np.where(closer, t_c, best)
             cos_inc = np.where(closer, c_c, cos_inc)
@@ -248,6 +262,72 @@ class SonarModel:
             noise = rng.uniform(-params.ray_noise, params.ray_noise, best.shape)
         out = np.where(echo, best + noise, params.max_range)
         return np.clip(out, 0.0, params.max_range)
+
+    def _brute_pairs(self, o, poses, radii, points, point_radius):
+        """Circles (robots, then the points near any robot) and every candidate pair of them."""
+        n, reach = len(poses), self.params.max_range
+        centres, rad, owner = poses[:, :2], radii, np.arange(n)
+        if len(points):
+            near = _points_near(points, poses[:, :2], reach + 1.0)
+            centres = np.concatenate([centres, near])
+            rad = np.concatenate([rad, np.full(len(near), point_radius)])
+            owner = np.concatenate([owner, np.full(len(near), -1)])
+        group = np.repeat(np.arange(n), self.count)
+        g, c = cone_pairs(
+            o[:: self.k], self.axes(poses), self._half, group, centres, rad, owner, reach
+        )
+        return centres, rad, owner, g, c
+
+    def _culled_pairs(self, o, d, best, poses, radii, points, point_radius, index):
+        """As ``_brute_pairs``, through the grid: the same pairs in the same order, less those of
+        points hidden behind a nearer hit (walls in ``best``, or nearer points), and with only
+        the points some beam reaches among the circles."""
+        n, nt, reach = len(poses), self.count, self.params.max_range
+        ray_o, o, axes, xy = o, o[:: self.k], self.axes(poses), poses[:, :2]
+        if n == 1:
+            g = c = np.zeros(0, dtype=np.int64)
+        elif n <= index.FEW_ROBOTS:
+            g, c = cone_pairs(
+                o, axes, self._half, np.repeat(np.arange(n), nt), xy, radii, np.arange(n), reach
+            )
+        else:
+            buckets = robot_buckets(xy, max(1.0, 2.0 * float(radii.max())))
+            g, c = beam_circle_pairs(
+                o,
+                axes,
+                self._half,
+                nt,
+                xy,
+                self.ring,
+                buckets,
+                float(radii.max()),
+                reach,
+                owner=np.arange(n),
+            )[:2]
+        centres, rad, owner, limit = xy, radii, np.arange(n), None
+        if index.points is not None:
+            seen = (ray_o, d, self.offsets, best)
+            gp, p, limit = beam_circle_pairs(
+                o,
+                axes,
+                self._half,
+                nt,
+                xy,
+                self.ring,
+                index.points,
+                point_radius,
+                reach,
+                None,
+                seen,
+            )
+            used, rank = np.unique(p, return_inverse=True)
+            centres = np.concatenate([xy, points[used]])
+            rad = np.concatenate([radii, np.full(len(used), point_radius)])
+            owner = np.concatenate([owner, np.full(len(used), -1)])
+            g, c = np.concatenate([g, gp]), np.concatenate([c, n + rank])
+            order = np.lexsort((c, g))
+            g, c = g[order], c[order]
+        return centres, rad, owner, g, c, limit
 
 
 def _points_near(points: np.ndarray, centres: np.ndarray, reach: float) -> np.ndarray:

@@ -15,6 +15,9 @@ from brooks.mapfile import MapData
 WALL = 1
 """pymunk collision type of every static obstacle (walls and points)."""
 
+FEW_ITEMS = 64
+"""Walls plus points up to which ``World.distance`` tries them all (a lookup costs more)."""
+
 POINT_RADIUS = 0.025
 """m: radius of the static circle that stands for one DATA point."""
 
@@ -44,6 +47,15 @@ def point_segment_distance(xy: np.ndarray, seg: Segments | np.ndarray) -> np.nda
     px, py, ex, ey = s.px, s.py, s.ex, s.ey
     dx, dy = xy[:, 0:1] - px, xy[:, 1:2] - py
     u = np.clip((dx * ex + dy * ey) * s.inv_ee, 0.0, 1.0)
+    cx, cy = dx - u * ex, dy - u * ey
+    return np.sqrt(cx * cx + cy * cy)
+
+
+def _pair_segment_distance(xy: np.ndarray, s: Segments, idx: np.ndarray) -> np.ndarray:
+    """``point_segment_distance`` for pairs: point ``xy[i]`` (Q, 2) to wall ``idx[i]``, m."""
+    px, py, ex, ey = s.px[idx], s.py[idx], s.ex[idx], s.ey[idx]
+    dx, dy = xy[:, 0] - px, xy[:, 1] - py
+    u = np.clip((dx * ex + dy * ey) * s.inv_ee[idx], 0.0, 1.0)
     cx, cy = dx - u * ex, dy - u * ey
     return np.sqrt(cx * cx + cy * cy)
 
@@ -78,6 +90,17 @@ class World:
         self.point_radius = float(point_radius)
         (x0, y0), (x1, y1) = data.bounds()
         self.bounds = (x0, y0, x1, y1)
+        self._nearest = None  # NearestIndex, built on the first distance query of a big map
+        self._sonar: dict[float, object] = {}
+
+    def sonar_index(self, reach: float):
+        """The ``cull.SonarIndex`` of this world for sonars reaching ``reach`` m from a robot's
+        centre, built once per reach."""
+        from brooks.services.sim.cull import SonarIndex
+
+        if reach not in self._sonar:
+            self._sonar[reach] = SonarIndex(self.walls, self.points, reach)
+        return self._sonar[reach]
 
     def add_to(self, space: pymunk.Space) -> None:
         """Add every wall and point as a static pymunk shape of collision type ``WALL``."""
@@ -94,7 +117,34 @@ class World:
         space.add(*shapes)
 
     def distance(self, xy: np.ndarray) -> np.ndarray:
-        """Distance (N,) from each point of ``xy`` (N, 2) to the nearest static obstacle, m."""
+        """Distance (N,) from each point of ``xy`` (N, 2) to the nearest static obstacle, m.
+
+        On a map of more than ``FEW_ITEMS`` walls and points a grid (``grid.NearestIndex``)
+        names the few that can be nearest; the result is that of ``brute_distance``."""
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        s, p = len(self.segments), len(self.points)
+        if s + p <= FEW_ITEMS:
+            return self.brute_distance(xy)
+        if self._nearest is None:
+            from brooks.services.sim.grid import NearestIndex
+
+            self._nearest = NearestIndex(self.walls, self.points, self.point_radius)
+        near = self._nearest
+        best = np.full(len(xy), np.inf)
+        if near.walls is not None:
+            q, w = near.walls.pairs(xy)
+            np.minimum.at(best, q, _pair_segment_distance(xy[q], self.walls, w))
+        if near.points is not None:
+            q, pt = near.point_pairs(xy)
+            d = xy[q] - self.points[pt]
+            np.minimum.at(best, q, np.sqrt(np.einsum("pk,pk->p", d, d)) - self.point_radius)
+        far = ~(best <= near.reach)  # nothing within reach: something further may be nearer
+        if far.any():
+            best[far] = self.brute_distance(xy[far])
+        return best
+
+    def brute_distance(self, xy: np.ndarray) -> np.ndarray:
+        """``distance`` against every wall and point (the reference the grid must match), m."""
         xy = np.asarray(xy, dtype=float).reshape(-1, 2)
         best = np.full(len(xy), np.inf)
         if len(self.segments):
