@@ -1,7 +1,9 @@
 """What the dashboard's buttons do: supervisor and simulator requests.
 
 Every request is a Zenoh ``get`` with a short timeout, run from viser's GUI thread pool (never
-from a Zenoh callback, never from the render loop), and answers a one-line text for the user.
+from a Zenoh callback, never from the render loop; ``brooks.viewer.controls`` shows it pending
+first), and answers a one-line text for the user. A behaviour button sends one request: the
+service's name comes from the supervisors' tables the dashboard already holds.
 On a locked stack the viewer's own role may not ask the supervisors or ``sim/control``, so the
 requests go on a session logged in as the operator (``operator_session``) when the credentials
 folder holds ``operator.secret``; on an open stack, on the viewer's own session. Several hosts'
@@ -74,16 +76,22 @@ class Actions:
             return []
         return replies
 
-    def service_name(self, behaviour: str, robot: str = "r0") -> str:
+    def service_name(self, behaviour: str, robot: str = "r0", names=None) -> str:
         """The supervisor's service running ``behaviour`` on ``robot``: ``avoid`` for r0,
-        ``avoid.r1`` for r1 (the supervisor's naming); the plain name if none is listed."""
+        ``avoid.r1`` for r1 (the supervisor's naming); the plain name if none is listed.
+        ``names``: the service names already known (the panel's copy of the supervisors'
+        tables), else one ``list`` request asks for them."""
         want = behaviour if robot in ("", "r0") else f"{behaviour}.{robot}"
-        names = {s.name for r in self._ask_supervisors("list") for s in (r.services or [])}
+        if names is None:
+            names = {s.name for r in self._ask_supervisors("list") for s in (r.services or [])}
         return want if want in names or behaviour not in names else behaviour
 
-    def behaviour(self, op: str, behaviour: str, impl: str = "", robot: str = "r0") -> str:
-        """``kill``, ``start``, ``restart`` or ``swap`` (to ``impl``) one robot's behaviour."""
-        name = self.service_name(behaviour, robot)
+    def behaviour(
+        self, op: str, behaviour: str, impl: str = "", robot: str = "r0", names=None
+    ) -> str:
+        """``kill``, ``start``, ``restart`` or ``swap`` (to ``impl``) one robot's behaviour;
+        ``names`` as in ``service_name`` (given, the press costs one request, not two)."""
+        name = self.service_name(behaviour, robot, names)
         reply = self.supervise(op, name, impl)
         if reply is None:
             return f"{op} {behaviour}: no supervisor answered"

@@ -20,6 +20,7 @@ import time
 import numpy as np
 import viser
 from brooks.viewer.actions import Actions
+from brooks.viewer.controls import Control, Lines
 from brooks.viewer.gate import Gate
 from brooks.viewer.scene import LAYERS, Scene
 from brooks.viewer.state import MAX_BEHAVIOURS, Snapshot, own_services
@@ -117,7 +118,8 @@ class Panel:
         self.gate = gate or Gate(None, beyond_loopback=False)
         gui = server.gui
         self.operator_box = gui.add_folder("Operator") if self.gate.locked else None
-        self._texts: dict[int, str] = {}
+        self._lines = Lines()  # markdown writes (render loop and button threads)
+        self.controls: dict[str, Control] = {}  # button label -> its pending/answer logic
         self._client_md: dict[int, object] = {}  # client id -> its lock line (locked only)
         self.behaviour_rows: dict[str, object] = {}  # behaviour name -> its GUI folder
         self._swap_names: dict[str, str] = {}  # swap dropdown label -> behaviour name
@@ -128,10 +130,14 @@ class Panel:
             self.health_md = gui.add_markdown("**services**: waiting for the supervisors")
             for op in ("pause", "resume", "reset"):
                 self._button(f"{op} sim", lambda op=op: self.actions.sim(op))
+            self.sim_md = gui.add_markdown(" ")  # pending, then the answer, under the buttons
+            for op in ("pause", "resume", "reset"):
+                self.controls[f"{op} sim"].line = self.sim_md
         with gui.add_folder("Robot"):
             self.robot_dd = gui.add_dropdown("robot", ("-",), initial_value="-")
             self.behaviour_md = gui.add_markdown("no robot yet")
         with gui.add_folder("Behaviours"):
+            self.act_md = gui.add_markdown(" ")  # pending, then the answer
             self.behaviour_box = gui.add_folder("controls")
             self.swap_from = gui.add_dropdown("swap", ("-",), initial_value="-")
             impls = tuple(registered()) or ("-",)
@@ -143,7 +149,9 @@ class Panel:
                     self._swap_names.get(self.swap_from.value, self.swap_from.value),
                     self.swap_to.value,
                     self.robot_dd.value,
+                    self._service_names(),
                 ),
+                self.act_md,
             )
         with gui.add_folder("Plots"):
             (e, n) = plot_arrays(None)
@@ -182,11 +190,21 @@ class Panel:
             save_png.on_click(lambda ev: self._download(ev, "png"))
             save_map = gui.add_button("save map .map")
             save_map.on_click(lambda ev: self._download(ev, "map"))
-        self.result_md = gui.add_markdown(" ")
 
-    def _button(self, label: str, action) -> viser.GuiButtonHandle:
-        """A button whose ``action() -> str`` result is shown to the user who pressed it."""
+    def _service_names(self) -> set[str] | None:
+        """The supervisors' service names as the dashboard last heard them (their tables come
+        every second), so a button needs no ``list`` request first; None before any table."""
+        services = self.state.snapshot().services
+        return None if services is None else {s.name for s in services}
+
+    def _button(self, label: str, action, line=None) -> viser.GuiButtonHandle:
+        """A button whose ``action() -> str`` shows ``pending: <label> …`` on ``line`` (the
+        section's status markdown, set later when it comes after the buttons) at the press,
+        then its answer (``brooks.viewer.controls.Control``)."""
         button = self.server.gui.add_button(label)
+        control = Control(label, action, line, self._lines)
+        control.button = button
+        self.controls[label] = control
 
         def on_click(event) -> None:
             client = event.client
@@ -196,10 +214,7 @@ class Panel:
                     self.client_says(client, f"{label}: {refused}")
                     client.add_notification(label, refused, auto_close_seconds=4.0)
                 return
-            text = action()
-            self._set(self.result_md, text)
-            if client is not None:
-                client.add_notification(label, text, auto_close_seconds=4.0)
+            control.press(client)
 
         button.on_click(on_click)
         return button
@@ -256,9 +271,7 @@ class Panel:
 
     def _set(self, handle, text: str) -> None:
         """Write ``text`` to a markdown handle only when it changed."""
-        if self._texts.get(id(handle)) != text:
-            self._texts[id(handle)] = text
-            handle.content = text
+        self._lines.set(handle, text)
 
     def update(self, snap: Snapshot) -> None:
         """Refresh every panel value from ``snap``."""
@@ -288,6 +301,8 @@ class Panel:
         dropdown lists the same names (labels clipped, the full name is what is sent)."""
         for name in [n for n in self.behaviour_rows if n not in names]:
             self.behaviour_rows.pop(name).remove()
+            for op in ("kill", "start", "restart"):
+                self.controls.pop(f"{op} {clip(name, LABEL)}", None)
         for name in names:
             if name in self.behaviour_rows:
                 continue
@@ -299,8 +314,9 @@ class Panel:
                         self._button(
                             f"{op} {label}",
                             lambda op=op, name=name: self.actions.behaviour(
-                                op, name, robot=self.robot_dd.value
+                                op, name, robot=self.robot_dd.value, names=self._service_names()
                             ),
+                            self.act_md,
                         )
             self.behaviour_rows[name] = row
         self._swap_names = {clip(n, LABEL): n for n in sorted(self.behaviour_rows)}
