@@ -13,6 +13,8 @@ import collections
 import math
 from dataclasses import dataclass, field, replace
 
+import numpy as np
+
 from brooks.messages import (
     ArbiterStatus,
     MapPoints,
@@ -42,6 +44,31 @@ MAX_PENDING = 64
 REMOVED_S = 5.0
 """s (wall) a behaviour that no longer exists stays in the table, greyed as "removed", before
 it leaves (``RobotState.review``)."""
+TRAIL_S = 60.0
+"""s of sim time of the true path drawn behind the robot (the newest TRAIL_S / SAMPLE_DT
+samples), fading with age, so a moving robot shows it moves."""
+TRAIL_NEW = (170, 80, 0)
+"""Colour of the newest trail segment (dark orange, apart from the robot's orange ring)."""
+TRAIL_OLD = (255, 228, 200)
+"""Colour the trail fades to at TRAIL_S old (near the page's white)."""
+
+
+def fading_trail(trail, seconds: float = TRAIL_S) -> tuple[np.ndarray, np.ndarray]:
+    """The last ``seconds`` of ``trail`` (x, y samples SAMPLE_DT apart) as viser segments
+    (N, 2, 3) float32 m at z = 0 and colours (N, 2, 3) uint8 from TRAIL_OLD (oldest) to
+    TRAIL_NEW (newest); empty arrays with fewer than two samples."""
+    keep = max(2, int(round(seconds / SAMPLE_DT)) + 1)
+    pts = np.asarray(list(trail)[-keep:], dtype=np.float32).reshape(-1, 2)
+    if len(pts) < 2:
+        return np.zeros((0, 2, 3), np.float32), np.zeros((0, 2, 3), np.uint8)
+    xyz = np.concatenate([pts, np.zeros((len(pts), 1), np.float32)], axis=1)
+    seg = np.stack([xyz[:-1], xyz[1:]], axis=1)
+    # age 1 (oldest kept, or TRAIL_S) .. 0 (newest), per segment end
+    ages = (len(pts) - 1 - np.arange(len(pts), dtype=np.float64)) * SAMPLE_DT / seconds
+    f = np.clip(ages, 0.0, 1.0)[:, None]
+    rgb = np.asarray(TRAIL_NEW) * (1 - f) + np.asarray(TRAIL_OLD) * f
+    rgb = np.round(rgb).astype(np.uint8)
+    return seg, np.stack([rgb[:-1], rgb[1:]], axis=1)
 
 
 def own_services(robot: str, services, robots) -> dict[str, str] | None:

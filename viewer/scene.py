@@ -18,6 +18,7 @@ import viser
 from brooks.viewer.maplayer import LINES as LINES  # re-exported: tests count its pixels
 from brooks.viewer.maplayer import POINTS as POINTS
 from brooks.viewer.maplayer import MapLayer, segments
+from brooks.viewer.robot import fading_trail
 from brooks.viewer.state import Snapshot
 
 WALL = (0, 90, 255)
@@ -207,14 +208,14 @@ class Scene:
             and now - nodes.trail_sent >= TRAIL_PERIOD
         ):
             nodes.trail_sent = now
-            pts = np.asarray(r.trail, dtype=np.float32)
-            seg = segments(np.stack([pts[:-1], pts[1:]], axis=1).reshape(-1).tolist(), 0.0)
+            seg, colours = fading_trail(r.trail)  # the last TRAIL_S s, fading with age
             if nodes.trail is None:
                 nodes.trail = self.scene.add_line_segments(
-                    f"/trail/{name}", seg, TRAIL, thickness=0.03
+                    f"/trail/{name}", seg, colours, thickness=0.04
                 )
             else:
                 nodes.trail.points = seg
+                nodes.trail.colors = colours
             nodes.trail_key = (len(r.trail), r.trail[-1])
         if (
             r.sonar is not None
