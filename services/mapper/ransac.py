@@ -18,7 +18,10 @@ line up into walls. Hypotheses score as a ridge: points within ``tol`` minus hal
 ``2 tol``, so a chord through a smear scores low. Every line that appeared, grew or merged is then
 checked against all the map's points (support.py: its longest run of bins dense and in contrast
 with their flanks, refit to those points; ``local`` is that contrast, 0 turns the check off), at
-the next extraction or when the lines are read. Every distance is m, angles rad.
+the next extraction or when the lines are read. The lines handed out (``segments``) are turned
+to the map's main directions, found from the lines themselves, and lines near no such direction
+go (rectify.py, ``snap``); the lines kept inside are not changed by that. Every distance is m,
+angles rad.
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from brooks.services.mapper.rectify import rectify
 from brooks.services.mapper.support import lines_through, supported_points, trim_sparse
 
 
@@ -143,16 +147,14 @@ class LineMap:
         seed: int = 0,
         local: float = 3.0,
         per_bin: float = 2.0,
+        snap: float = math.radians(8.0),
     ):
         self.tol, self.gap, self.min_points, self.min_length = tol, gap, min_points, min_length
-        self.merge_angle, self.reach, self.hypotheses, self.sample = (
-            merge_angle,
-            reach,
-            hypotheses,
-            sample,
-        )
+        self.merge_angle, self.reach = merge_angle, reach
+        self.hypotheses, self.sample = hypotheses, sample
         self.trigger, self.min_density, self.contrast = trigger, min_density, contrast
         self.grow, self.pool_max, self.local, self.per_bin = grow, pool_max, local, per_bin
+        self.snap = snap  # rad, rectify.py's snap to the main directions (0: off)
         self.rng = np.random.default_rng(seed)
         self.lines: list[Line] = []
         self._xy = np.empty((1024, 2))
@@ -168,7 +170,10 @@ class LineMap:
         return self._xy[: self._count]
 
     def segments(self) -> np.ndarray:
-        """The lines as (L, 4) ``[x1, y1, x2, y2]`` rows, m."""
+        """The lines as (L, 4) ``[x1, y1, x2, y2]`` rows, m: snapped to the map's main directions
+        and without those that follow none (rectify.py), unless ``snap`` is 0."""
+        if self.snap > 0:
+            return rectify(self.lines, snap=self.snap, min_length=self.min_length)
         rows = [ln.endpoints() for ln in self.lines if ln.length >= self.min_length]
         return np.array(rows).reshape(-1, 4)
 
