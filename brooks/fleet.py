@@ -80,6 +80,31 @@ class Dispatch:
             handler(key, msg)
 
 
+def add_unit_args(parser) -> None:
+    """``--unit JSON`` (repeatable) and ``--units FILE``: the robots a fleet process serves."""
+    parser.add_argument(
+        "--unit",
+        action="append",
+        default=[],
+        metavar="JSON",
+        help='a robot to serve, e.g. \'{"robot": "r1", "seed": 1100}\' (repeatable)',
+    )
+    parser.add_argument(
+        "--units",
+        default=None,
+        metavar="FILE",
+        help='a units file ({"units": [...]}) re-read whenever it changes (the supervisor\'s)',
+    )
+
+
+def units_from_args(args, parser) -> dict[str, dict]:
+    """The ``--unit`` flags as robot -> unit; a bad one exits 2 (``parser.error``)."""
+    try:
+        return parse_units(json.loads(text) for text in args.unit)
+    except ValueError as exc:
+        parser.error(f"--unit: {clip(exc)}")
+
+
 def check_unit(unit) -> dict:
     """``unit`` as a clean dict (``gen`` 0 by default), or ValueError with a short reason."""
     if not isinstance(unit, dict):
