@@ -156,3 +156,25 @@ def test_serve_applies_changes_ticks_and_drops_everything_at_stop(tmp_path):
     assert ("add", "r0", 0) in log.calls and ("drop", "r0") in log.calls
     assert log.calls[-1] == ("drop", "r1")  # dropped at stop
     assert not rec.units
+
+
+def test_fleet_command_lines_refuse_bad_units_and_roles():
+    from brooks.services.arbiter.fleet import cli as arbiter_cli
+    from brooks.services.behaviours.fleet import cli as behaviour_cli
+
+    from brooks.launch.fleet import cli
+
+    assert cli(["nope"]) == 2 and cli([]) == 2
+    for argv in (
+        ["follow", "--unit", "{not json"],
+        ["follow", "--unit", '{"robot": "a/b"}'],
+        ["follow", "--unit", '{"robot": "r1"}', "--unit", '{"robot": "r1"}'],
+        ["nosuch", "--unit", '{"robot": "r1"}'],
+        ["follow", "--param", "no_such_knob=1"],
+    ):
+        with pytest.raises(SystemExit) as exc:
+            behaviour_cli(argv)
+        assert exc.value.code == 2, argv
+    with pytest.raises(SystemExit) as exc:
+        arbiter_cli(["--require", "a/b"])
+    assert exc.value.code == 2
