@@ -2,9 +2,11 @@
 
 1. ``traffic``: bytes per second the viewer sends to one browser (websocket frames the page
    receives, counted with Playwright's ``framereceived``) while ``brooks up`` runs.
-2. ``bigmap``: a fake stack (bench/fake_stack.py) grows the map fast; every step the page's frame
-   rate (requestAnimationFrame callbacks per second) and the panel's tick text are sampled, and
-   the largest map at which the page still updates at least once a second is reported.
+2. ``bigmap``: a fake stack (bench/fake_stack.py) grows the map fast; at each target size
+   (``--targets``) the page's frame rate (requestAnimationFrame callbacks per second), the
+   panel's tick text changes and the viewer process's CPU share are sampled, and the largest
+   map at which the page still updates at least once a second is reported (issue 14's target:
+   200,000 points), with the load average and the commit.
 
 Usage: .venv/bin/python bench/bench_viewer.py [traffic|bigmap|all] [--seconds 20]
 """
@@ -12,7 +14,9 @@ Usage: .venv/bin/python bench/bench_viewer.py [traffic|bigmap|all] [--seconds 20
 from __future__ import annotations
 
 import argparse
+import os
 import re
+import subprocess
 import sys
 import threading
 import time
@@ -60,7 +64,7 @@ def open_page(p, url: str, counter: dict, size=(1400, 900)):
     page.on("websocket", on_ws)
     page.goto(url)
     page.add_style_tag(content=HIDE_NOTICES)
-    page.wait_for_selector("text=/tick/", timeout=60_000)
+    page.wait_for_selector("text=/tick/", timeout=180_000)  # software WebGL on a loaded machine
     return browser, page
 
 
@@ -114,7 +118,32 @@ def measure(page, step_s: float) -> tuple[float, float]:
     return (f1 - f0) / dt, (c1 - c0) / dt
 
 
-def bigmap(per_tick: int, limit: int, step_s: float, size=(1400, 900)) -> None:
+def cpu_s(pid: int) -> float:
+    """User + system CPU seconds of process ``pid`` so far (Linux /proc)."""
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def provenance() -> str:
+    """'load a b c, commit X': the machine's load average and the checkout's commit."""
+    load = " ".join(f"{v:.2f}" for v in os.getloadavg())
+    try:
+        commit = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"],
+            cwd=Path(__file__).resolve().parent,
+            capture_output=True,
+            text=True,
+            timeout=10,
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        commit = "?"
+    return f"load average {load}, commit {commit or '?'}"
+
+
+def bigmap(
+    per_tick: int, targets: list[int], step_s: float, size=(1400, 900), keep_going=False
+) -> None:
     port = free_port()
     router = bus.open_session(bus.router_bus(port, "bench"))
     cfg = bus.client_bus(port, "bench")
@@ -130,28 +159,37 @@ def bigmap(per_tick: int, limit: int, step_s: float, size=(1400, 900)) -> None:
             with sync_playwright() as p:
                 browser, page = open_page(p, url, counter, size)
                 page.evaluate(FPS_JS)
+                print(f"bigmap start: {provenance()}", flush=True)
                 fps, updates = measure(page, step_s)
                 print(f"map       0 points: {fps:5.1f} frames/s, {updates:4.1f} panel updates/s")
-                best, target = 0, 5000
-                while target <= limit:
+                best, failed = 0, False
+                for target in targets:
                     fake.points_per_tick = per_tick  # grow the map to the target
                     while len(fake.xy) // 2 < target:
                         time.sleep(0.05)
                     fake.points_per_tick = 0
                     time.sleep(1.0)  # let the last chunks arrive
                     n = len(fake.xy) // 2
+                    c0, t0 = cpu_s(viewer.proc.pid), time.monotonic()
                     fps, updates = measure(page, step_s)
+                    cpu = (cpu_s(viewer.proc.pid) - c0) / (time.monotonic() - t0)
                     ok = fps >= 1.0 and updates >= 1.0
                     print(
                         f"map {n:>7} points: {fps:5.1f} frames/s, {updates:4.1f} panel "
-                        f"updates/s {'ok' if ok else 'TOO SLOW'}",
+                        f"updates/s, viewer CPU {cpu:4.0%}, {counter['bytes'] / 1e6:5.2f} MB "
+                        f"to the page so far {'ok' if ok else 'TOO SLOW'}",
                         flush=True,
                     )
-                    if not ok:
+                    failed = failed or not ok
+                    if failed and not keep_going:
                         break
-                    best, target = n, target * 2
+                    if not failed:
+                        best = n
                 browser.close()
-            print(f"largest map still updating at >= 1/s: {best} points (tried up to {limit})")
+            print(
+                f"largest map still updating at >= 1/s: {best} points (tried up to "
+                f"{max(targets)}); end: {provenance()}"
+            )
         finally:
             stop.set()
             fake.close()
@@ -165,7 +203,14 @@ def main(argv=None) -> int:
     ap.add_argument("--seconds", type=float, default=20.0, help="traffic run length, s")
     ap.add_argument("--mode", default="realtime", choices=["realtime", "lockstep"])
     ap.add_argument("--per-tick", type=int, default=2000, help="bigmap: points per fake tick")
-    ap.add_argument("--limit", type=int, default=400_000, help="bigmap: stop at this many")
+    ap.add_argument(
+        "--targets",
+        default="10000,50000,100000,150000,200000,300000,400000",
+        help="bigmap: map sizes (points) to measure at, comma-separated, ascending",
+    )
+    ap.add_argument(
+        "--keep-going", action="store_true", help="bigmap: measure every target past a slow one"
+    )
     ap.add_argument("--step", type=float, default=4.0, help="bigmap: s per measurement")
     ap.add_argument("--size", default="1400x900", help="browser viewport, WxH px")
     args = ap.parse_args(argv)
@@ -173,7 +218,11 @@ def main(argv=None) -> int:
         traffic(args.seconds, args.mode)
     if args.what in ("bigmap", "all"):
         w, h = (int(v) for v in args.size.split("x"))
-        bigmap(args.per_tick, args.limit, args.step, (w, h))
+        try:
+            targets = sorted(int(v) for v in args.targets.split(","))
+        except ValueError:
+            ap.error(f"--targets: not a list of whole numbers: {args.targets!r}")
+        bigmap(args.per_tick, targets, args.step, (w, h), args.keep_going)
     return 0
 
 
