@@ -7,8 +7,12 @@
    panel's tick text changes and the viewer process's CPU share are sampled, and the largest
    map at which the page still updates at least once a second is reported (issue 14's target:
    200,000 points), with the load average and the commit.
+3. ``scene``: no browser: the viewer's own Scene on a browserless viser server is fed the fake
+   stack's points in 2000-point batches up to ``--targets``' largest, one render each 0.5 s of
+   fake time; prints the points drawn, the chunks and bytes of point data sent and the CPU per
+   render, beside the 6 bytes a point every point would cost unthinned (as before issue 15).
 
-Usage: .venv/bin/python bench/bench_viewer.py [traffic|bigmap|all] [--seconds 20]
+Usage: .venv/bin/python bench/bench_viewer.py [traffic|bigmap|scene|all] [--seconds 20]
 """
 
 from __future__ import annotations
@@ -197,9 +201,58 @@ def bigmap(
     router.close()
 
 
+def scene_cost(targets: list[int], per_tick: int) -> None:
+    """Server-side cost of the map layer, without a browser (load affects only the CPU figure)."""
+    import random
+
+    import viser
+    from brooks.viewer.scene import Scene
+    from brooks.viewer.state import RobotState, Snapshot
+
+    from brooks.mapfile import load_map
+    from brooks.messages import WorldInfo
+
+    lines = load_map("arena").lines
+    walls = [c for ln in lines for c in ln]
+    rng = random.Random(1)
+    world = WorldInfo(name="arena", walls=walls, points=[], robots=["r0"], dt=0.1, mode="x")
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    try:
+        scene = Scene(server)
+        r = RobotState("r0")
+        print(f"scene start: {provenance()}", flush=True)
+        now, cpu, renders = 0.0, 0.0, 0
+        for target in sorted(targets):
+            while len(r.points) // 2 < target:
+                for _ in range(per_tick):  # FakeStack.wall_points: 2 cm spread along the walls
+                    x1, y1, x2, y2 = lines[rng.randrange(len(lines))]
+                    f = rng.random()
+                    r.points += [
+                        x1 + f * (x2 - x1) + rng.gauss(0, 0.02),
+                        y1 + f * (y2 - y1) + rng.gauss(0, 0.02),
+                    ]
+                r.n_points = len(r.points)
+                now += 0.5
+                c0 = time.process_time()
+                scene.update(Snapshot(world, None, {"r0": r}, renders), now=now)
+                cpu += time.process_time() - c0
+                renders += 1
+            n = len(r.points) // 2
+            print(
+                f"map {n:>7} points: {scene.map.drawn():>6} drawn in "
+                f"{len(scene.map.maps['r0'].chunks)} nodes, {scene.chunks_sent} chunks sent, "
+                f"{scene.map.bytes_sent / 1e6:.2f} MB of points sent (unthinned: "
+                f"{6 * n / 1e6:.2f} MB), {1000 * cpu / renders:.1f} ms CPU per render",
+                flush=True,
+            )
+        print(f"scene end: {provenance()}")
+    finally:
+        server.stop()
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("what", nargs="?", default="all", choices=["traffic", "bigmap", "all"])
+    ap.add_argument("what", nargs="?", default="all", choices=["traffic", "bigmap", "scene", "all"])
     ap.add_argument("--seconds", type=float, default=20.0, help="traffic run length, s")
     ap.add_argument("--mode", default="realtime", choices=["realtime", "lockstep"])
     ap.add_argument("--per-tick", type=int, default=2000, help="bigmap: points per fake tick")
@@ -216,12 +269,14 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.what in ("traffic", "all"):
         traffic(args.seconds, args.mode)
+    try:
+        targets = sorted(int(v) for v in args.targets.split(","))
+    except ValueError:
+        ap.error(f"--targets: not a list of whole numbers: {args.targets!r}")
+    if args.what == "scene":
+        scene_cost(targets, args.per_tick)
     if args.what in ("bigmap", "all"):
         w, h = (int(v) for v in args.size.split("x"))
-        try:
-            targets = sorted(int(v) for v in args.targets.split(","))
-        except ValueError:
-            ap.error(f"--targets: not a list of whole numbers: {args.targets!r}")
         bigmap(args.per_tick, targets, args.step, (w, h), args.keep_going)
     return 0
 

@@ -107,6 +107,7 @@ class RobotMap:
         self.waiting = np.zeros((0, 2), np.float32)  # thinned, not sent yet
         self.sent_at = -math.inf
         self.made = 0  # chunk names used
+        self.bytes = 0  # point coordinates sent, bytes (a merge counts again)
         self.style = (0.0, POINTS)
 
     def take(self, points: list[float], n: int) -> None:
@@ -152,10 +153,12 @@ class RobotMap:
     def _cloud(self, xy: np.ndarray, style: tuple[float, tuple]) -> None:
         centre = (xy.min(axis=0) + xy.max(axis=0)) / 2  # float16 offsets stay within a few m
         rel = np.concatenate([xy - centre, np.zeros((len(xy), 1), np.float32)], axis=1)
+        rel = rel.astype(np.float16)
+        self.bytes += rel.nbytes
         self.chunks.append(
             self.scene.add_point_cloud(
                 f"/points/{self.robot}/e{self.epoch}/c{self.made}",
-                rel.astype(np.float16),
+                rel,
                 style[1],
                 point_size=style[0],
                 point_shape="circle",
@@ -187,6 +190,7 @@ class MapLayer:
         self.maps: dict[str, RobotMap] = {}
         self.lines: dict[str, tuple] = {}  # robot -> (key, handle)
         self.chunks_sent = 0
+        self.bytes_sent = 0  # point coordinates sent over all robots and epochs, bytes
 
     def set_world(self, walls: list[float]) -> None:
         """Take the world's extent (m) for the density rule and the thinning cell."""
@@ -211,7 +215,9 @@ class MapLayer:
         m.take(r.points, r.n_points)
         if m.due(now):
             style = self._style(m.n_drawn + len(m.waiting))
+            before = m.bytes
             self.chunks_sent += m.send(now, style)
+            self.bytes_sent += m.bytes - before
             m.restyle(style)
         self._lines(robot, r.lines)
 
