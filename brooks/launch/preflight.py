@@ -3,6 +3,7 @@ router's port taken, and the flags later ``brooks`` commands need to reach the s
 
 from __future__ import annotations
 
+import re
 import socket
 
 from brooks import bus
@@ -70,3 +71,10 @@ def later_commands_hint(client: bus.BusConfig, port: int | None) -> str:
         f"Other brooks commands need {' '.join(need)} to reach this stack, "
         f"e.g. brooks ps {' '.join(short)}"
     )
+
+
+def default_host() -> str:
+    """The machine's host name as a key chunk (characters outside ``[A-Za-z0-9_.-]`` become
+    ``-``), ``local`` if nothing is left."""
+    name = re.sub(r"[^A-Za-z0-9_.-]", "-", socket.gethostname())[:64].strip("-")
+    return name or "local"

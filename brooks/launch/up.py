@@ -11,8 +11,6 @@ from __future__ import annotations
 import argparse
 import logging
 import math
-import re
-import socket
 import sys
 import threading
 from dataclasses import replace
@@ -21,7 +19,12 @@ from pathlib import Path
 from brooks import bus, node
 from brooks.behaviour import registered
 from brooks.keys import check_namespace
-from brooks.launch.preflight import busy_port_message, later_commands_hint, taken_ports
+from brooks.launch.preflight import (
+    busy_port_message,
+    default_host,
+    later_commands_hint,
+    taken_ports,
+)
 from brooks.launch.ready import resume_when_ready
 from brooks.launch.record import check_output
 from brooks.launch.supervisor import Supervisor
@@ -217,6 +220,12 @@ def add_stack_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-mapper", action="store_true")
     parser.add_argument("--layout", choices=LAYOUTS, default=None, help=LAYOUT_HELP)
     parser.add_argument(
+        "--lockstep-timeout",
+        type=node.number(float, 0.0, 600.0, open_low=True),
+        default=None,
+        help="s wall a lock-step tick waits for commands (default 2)",
+    )
+    parser.add_argument(
         "--record",
         nargs="?",
         const="",
@@ -247,7 +256,7 @@ def options_from_args(args, parser, base: StackOptions | None = None, **extra) -
     ``base``, exits 2 with a message: behaviours must be registered and their parameters
     accepted by their classes (checked by building each behaviour, ``check_params``)."""
     values = dict((base or StackOptions()).__dict__)
-    for name in ("map", "model", "robots", "seed", "mode", "speed"):
+    for name in ("map", "model", "robots", "seed", "mode", "speed", "lockstep_timeout"):
         if getattr(args, name) is not None:
             values[name] = getattr(args, name)
     if args.behaviours is not None:
@@ -382,13 +391,6 @@ def cli(argv: list[str]) -> int:
         host=host,
         tls_root_ca=tls_root_ca,
     )
-
-
-def default_host() -> str:
-    """The machine's host name as a key chunk (characters outside ``[A-Za-z0-9_.-]`` become
-    ``-``), ``local`` if nothing is left."""
-    name = re.sub(r"[^A-Za-z0-9_.-]", "-", socket.gethostname())[:64].strip("-")
-    return name or "local"
 
 
 if __name__ == "__main__":
