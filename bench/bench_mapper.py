@@ -4,7 +4,8 @@ incremental batch), and map quality of one octagon lap in-process, for both sona
 
     .venv/bin/python bench/bench_mapper.py
 
-Targets: full extraction over 100k points under 1 s; an incremental update under 50 ms.
+Targets: full extraction over 100k points under 50 ms (issue 14; wall clock, and the CPU time
+beside it, which a loaded machine inflates less); an incremental update under 50 ms.
 """
 
 from __future__ import annotations
@@ -108,9 +109,9 @@ def bench_grid(res, ticks=440):
 def bench_lines(n):
     xy = synth(n)
     lm = LineMap()
-    t = time.perf_counter()
+    t, cpu = time.perf_counter(), time.process_time()
     lm.add(xy, extract=True)
-    full = time.perf_counter() - t
+    full, cpu = time.perf_counter() - t, time.process_time() - cpu
     m = map_metrics(xy, lm.segments(), WALLS)
     times = []
     extra = synth(4000, seed=9)
@@ -120,7 +121,8 @@ def bench_lines(n):
         times.append(time.perf_counter() - t)
     ms = np.array(times) * 1000
     print(
-        f"lines @ {n:>6} points: full {full * 1000:.0f} ms, {len(lm.segments())} lines "
+        f"lines @ {n:>6} points: full {full * 1000:.0f} ms (CPU {cpu * 1000:.0f} ms), "
+        f"{len(lm.segments())} lines "
         f"(coverage {m['map_line_coverage']:.3f}, false {m['map_line_false_frac']:.3f}); "
         f"incremental batch median {np.median(ms):.2f} ms, p99 {np.percentile(ms, 99):.2f} ms, "
         f"max {ms.max():.1f} ms"

@@ -27,96 +27,16 @@ angles rad.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
+from brooks.services.mapper.line import Line
 from brooks.services.mapper.rectify import rectify
-from brooks.services.mapper.support import lines_through, supported_points, trim_sparse
-
-
-@dataclass
-class Line:
-    """A wall line: moments of its inlier points, its TLS fit and its extent along the fit."""
-
-    n: float = 0.0
-    sx: float = 0.0
-    sy: float = 0.0
-    sxx: float = 0.0
-    sxy: float = 0.0
-    syy: float = 0.0
-    cx: float = 0.0  # centroid, m
-    cy: float = 0.0
-    dx: float = 1.0  # unit direction
-    dy: float = 0.0
-    t0: float = 0.0  # extent along the direction from the centroid, m
-    t1: float = 0.0
-    checked: bool = False  # support checked since it last changed (support.py)
-
-    @classmethod
-    def from_points(cls, pts: np.ndarray) -> Line:
-        """The line fitted to points (N, 2), m, spanning them."""
-        line = cls()
-        line.absorb(pts)
-        return line
-
-    def absorb(self, pts: np.ndarray) -> None:
-        """Add points to the moments, refit, and stretch the extent to cover them."""
-        ends = self.endpoints() if self.n else None
-        self.checked = False
-        x, y = pts[:, 0], pts[:, 1]
-        self.n += len(pts)
-        self.sx += float(x.sum())
-        self.sy += float(y.sum())
-        self.sxx += float(x @ x)
-        self.sxy += float(x @ y)
-        self.syy += float(y @ y)
-        self._fit()
-        t = self.along(pts)
-        lo, hi = float(t.min()), float(t.max())
-        if ends is not None:
-            te = self.along(ends.reshape(2, 2))
-            lo, hi = min(lo, float(te.min())), max(hi, float(te.max()))
-        self.t0, self.t1 = lo, hi
-
-    def merge(self, other: Line) -> None:
-        """Take over another line's points and extent."""
-        ends = np.vstack((self.endpoints().reshape(2, 2), other.endpoints().reshape(2, 2)))
-        self.checked = False
-        for f in ("n", "sx", "sy", "sxx", "sxy", "syy"):
-            setattr(self, f, getattr(self, f) + getattr(other, f))
-        self._fit()
-        t = self.along(ends)
-        self.t0, self.t1 = float(t.min()), float(t.max())
-
-    def _fit(self) -> None:
-        n = self.n
-        self.cx, self.cy = self.sx / n, self.sy / n
-        cxx = self.sxx / n - self.cx * self.cx
-        cxy = self.sxy / n - self.cx * self.cy
-        cyy = self.syy / n - self.cy * self.cy
-        a = 0.5 * math.atan2(2.0 * cxy, cxx - cyy)  # principal axis of the scatter
-        self.dx, self.dy = math.cos(a), math.sin(a)
-
-    def along(self, pts: np.ndarray) -> np.ndarray:
-        """Each point's (N, 2) position along the line from its centroid, m."""
-        return (pts[:, 0] - self.cx) * self.dx + (pts[:, 1] - self.cy) * self.dy
-
-    def endpoints(self) -> np.ndarray:
-        """``[x1, y1, x2, y2]``, m."""
-        return np.array(
-            [
-                self.cx + self.t0 * self.dx,
-                self.cy + self.t0 * self.dy,
-                self.cx + self.t1 * self.dx,
-                self.cy + self.t1 * self.dy,
-            ]
-        )
-
-    @property
-    def length(self) -> float:
-        """Extent along the line, m."""
-        return self.t1 - self.t0
-
+from brooks.services.mapper.support import (
+    CellIndex,
+    lines_through,
+    supported_points,
+    trim_sparse,
+)
 
 CHECK_EVERY = 10
 """Calls of ``add`` (sweeps, in the mapper) between support checks of the lines that grew; a
@@ -124,6 +44,11 @@ count of calls, not a clock or a read, so a lock-step run gives the same lines e
 
 REFITS = 2
 """Extra refits of a checked line to its supporting points (each re-selects them)."""
+
+INDEX_LINES = 3
+"""Lines to check at once from which the check buckets the points first (support.CellIndex)."""
+REACH = 0.2
+"""m, how far beyond a line's ends and sides (besides 4 ``tol``) its check looks: the bin."""
 
 
 class LineMap:
@@ -162,6 +87,7 @@ class LineMap:
         self._pool = np.empty((0, 2))
         self._fresh: list[np.ndarray] = []  # pool points not yet stacked onto _pool
         self._pool_new = 0
+        self._box = None  # (min, max) corners of the pool in a RANSAC pass, m
         self._adds = 0  # calls of add (every CHECK_EVERY-th checks the lines that changed)
 
     @property
@@ -257,16 +183,18 @@ class LineMap:
         """Cut each changed line to the run its points support, refit (support.py); drop
         the unsupported. Returns True if any line changed."""
         changed, kept = False, []
+        todo = sum(not ln.checked for ln in self.lines)
+        cells = CellIndex(self.xy) if todo >= INDEX_LINES else None
         for ln in self.lines:
             if ln.checked:
                 kept.append(ln)
                 continue
             changed = True
-            fit = self._supported(ln)
+            fit = self._supported(ln, cells)
             for _ in range(REFITS):  # refit to the ridge's own points until it settles
                 if fit is None:
                     break
-                again = self._supported(fit)
+                again = self._supported(fit, cells)
                 fit, settled = again, again is not None and again.n == fit.n
                 if settled:
                     break
@@ -279,12 +207,15 @@ class LineMap:
             self._merge_pass([ln])
         return changed
 
-    def _supported(self, ln: Line) -> Line | None:
-        """The line refit to the points that support it (support.py), or None."""
+    def _supported(self, ln: Line, cells: CellIndex | None = None) -> Line | None:
+        """The line refit to the points that support it (support.py), or None; ``cells``
+        narrows the search to the points near the line (the same result, faster)."""
+        c, d = (ln.cx, ln.cy), (ln.dx, ln.dy)
+        xy = self.xy if cells is None else cells.near(c, d, ln.t0, ln.t1, REACH + 4 * self.tol)
         pts = supported_points(
-            self.xy,
-            (ln.cx, ln.cy),
-            (ln.dx, ln.dy),
+            xy,
+            c,
+            d,
             ln.t0,
             ln.t1,
             self.tol,
@@ -297,6 +228,7 @@ class LineMap:
     def _rounds(self) -> bool:
         """The RANSAC rounds of ``_extract``; True if they found a line."""
         found, failures = False, 0
+        self._box = None  # the pool's bounding box, kept while no round takes a point on it
         while len(self._pool) >= self.min_points and failures < 3:
             new = self._round()
             if not new:
@@ -326,10 +258,11 @@ class LineMap:
         if not valid.any():
             return []
         nrm, off = lines_through(p[valid], sub[pick[valid]])
-        dist = np.abs(sub @ nrm.T - off[None, :])  # a ridge, not a smear: count band - flank / 2
+        # a ridge, not a smear: count band - flank / 2 (products, not sub @ nrm.T: BLAS threads)
+        dist = np.abs(sub[:, :1] * nrm[:, 0] + sub[:, 1:] * nrm[:, 1] - off[None, :])
         score = (dist < self.tol).sum(axis=0) - 0.5 * (dist < 2 * self.tol).sum(axis=0)
         k = int(score.argmax())
-        inl = np.abs(pool @ nrm[k] - off[k]) < self.tol
+        inl = np.abs(pool[:, 0] * nrm[k, 0] + pool[:, 1] * nrm[k, 1] - off[k]) < self.tol
         if inl.sum() < self.min_points:
             return []
         fit = Line.from_points(pool[inl])  # refit, then take the refit line's inliers
@@ -340,7 +273,9 @@ class LineMap:
         order = np.argsort(t)
         idx, t = idx[order], t[order]
         breaks = np.flatnonzero(np.diff(t) > self.gap) + 1
-        span = pool.max(axis=0) - pool.min(axis=0)
+        if self._box is None:
+            self._box = (pool.min(axis=0), pool.max(axis=0))
+        span = self._box[1] - self._box[0]
         area = max(float(span[0]), 1.0) * max(float(span[1]), 1.0)  # m^2
         background = len(pool) / area * 2 * self.tol  # points per m of band
         density = max(self.min_density, self.contrast * background)
@@ -358,6 +293,9 @@ class LineMap:
                 lines.append(Line.from_points(pool[piece]))
                 taken[piece] = True
         self._pool = pool[~taken]
+        gone = pool[taken]
+        if len(gone) and ((gone <= self._box[0]).any() or (gone >= self._box[1]).any()):
+            self._box = None
         return lines
 
     def _merge_pass(self, changed: list[Line]) -> None:

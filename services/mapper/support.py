@@ -84,6 +84,43 @@ def supported_points(
     return pts[keep]
 
 
+class CellIndex:
+    """The points (N, 2) m bucketed in ``cell`` m squares, so that the points near one line are
+    found without a pass over all of them (``supported_points`` of many lines)."""
+
+    def __init__(self, xy: np.ndarray, cell: float = 0.5):
+        self.xy, self.cell = xy, cell
+        self.lo = xy.min(axis=0) if len(xy) else np.zeros(2)
+        ij = ((xy - self.lo) // cell).astype(np.int64)
+        self.ny = int(ij[:, 1].max()) + 1 if len(xy) else 1
+        self.nx = int(ij[:, 0].max()) + 1 if len(xy) else 1
+        key = ij[:, 0] * self.ny + ij[:, 1]
+        self.order = np.argsort(key, kind="stable")
+        self.bounds = np.searchsorted(key[self.order], np.arange(self.nx * self.ny + 1))
+
+    def box(self, x0: float, y0: float, x1: float, y1: float) -> np.ndarray:
+        """The points within the box (and some beyond it), in their order in ``xy``."""
+        i0, j0 = ((np.array([x0, y0]) - self.lo) // self.cell).astype(int)
+        i1, j1 = ((np.array([x1, y1]) - self.lo) // self.cell).astype(int)
+        i0, i1 = max(i0, 0), min(i1, self.nx - 1)
+        j0, j1 = max(j0, 0), min(j1, self.ny - 1)
+        if i0 > i1 or j0 > j1:
+            return self.xy[:0]
+        runs = [
+            self.order[self.bounds[i * self.ny + j0] : self.bounds[i * self.ny + j1 + 1]]
+            for i in range(i0, i1 + 1)
+        ]
+        return self.xy[np.sort(np.concatenate(runs))]
+
+    def near(self, c, d, t0: float, t1: float, margin: float) -> np.ndarray:
+        """The points (in ``xy``'s order) of the box around the line through ``c`` with unit
+        direction ``d`` from ``t0`` to ``t1`` m, widened ``margin`` m every way."""
+        xs = (c[0] + t0 * d[0], c[0] + t1 * d[0])
+        ys = (c[1] + t0 * d[1], c[1] + t1 * d[1])
+        m = margin + 1e-6
+        return self.box(min(xs) - m, min(ys) - m, max(xs) + m, max(ys) + m)
+
+
 def lines_through(p: np.ndarray, q: np.ndarray):
     """Unit normals (H, 2) and offsets (H,) of the lines through point pairs (H, 2)."""
     d = q - p
