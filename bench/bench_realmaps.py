@@ -155,6 +155,22 @@ def line(name: str, m: dict) -> str:
     )
 
 
+def table(rows: list[tuple[str, dict]]) -> str:
+    """The maps' figures as a Markdown table (docs/mapper.md, "Real buildings")."""
+    out = [
+        "| map | coverage | false | walls seen | coverage of the seen | still points | target |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for name, m in rows:
+        ok = m["map_line_coverage"] >= COVERAGE and m["map_line_false_frac"] <= FALSE
+        out.append(
+            f"| {name} | {m['map_line_coverage']:.3f} | {m['map_line_false_frac']:.3f} | "
+            f"{m['map_wall_seen_frac']:.3f} | {m['map_line_coverage_seen']:.3f} | "
+            f"{m['still_points']} | {'met' if ok and not m['still_points'] else 'missed'} |"
+        )
+    return "\n".join(out)
+
+
 def main(argv: list[str]) -> int:
     """Run every map and print its figures; exit 1 if a map misses a target."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -167,7 +183,7 @@ def main(argv: list[str]) -> int:
     paths = [Path(p) for p in args.maps] or sorted(MAPS.glob("*.map"))
     if not paths:
         parser.error(f"no maps: {MAPS} is missing or empty")
-    missed = 0
+    missed, rows = 0, []
     with tempfile.TemporaryDirectory() as tmp:
         base = Path(args.out or tmp)
         for path in paths:
@@ -176,8 +192,10 @@ def main(argv: list[str]) -> int:
             else:
                 m = whole_stack(path, args.ticks, args.seed, base / path.stem)
             print(line(path.name, m), flush=True)
+            rows.append((path.stem, m))
             bad = m["map_line_coverage"] < COVERAGE or m["map_line_false_frac"] > FALSE
             missed += bad or m["still_points"] > 0
+    print(table(rows))
     return 1 if missed else 0
 
 
