@@ -117,7 +117,13 @@ class Recorder:
         with self._lock:
             self.received += 1
             seg = self.segments[-1] if self.segments else None
-            if seg is None or msg.epoch != seg.epoch or msg.tick < seg.last:
+            if seg is not None and msg.epoch == seg.epoch != 0 and msg.tick < seg.first:
+                return  # from before this segment: nothing to number it by
+            # a tick that goes back in the same epoch is another robot's truth overtaken (several
+            # robots, callbacks on several threads), not a new run: only a new epoch is one (a
+            # simulator without epochs, epoch 0, is cut where the tick goes back)
+            back = msg.epoch == 0 and msg.tick < seg.last if seg is not None else False
+            if seg is None or msg.epoch != seg.epoch or back:
                 if seg is not None and any(s.epoch == msg.epoch for s in self.segments[:-1]):
                     return  # an earlier epoch's tick, after its run ended: stale
                 base = 0 if seg is None else seg.base + seg.last - seg.first + 1
