@@ -4,16 +4,17 @@
         [--ticks 300] [--no-mapper] [--keep DIR]
 
 For each robot count and layout, one lock-step ``brooks run`` (seed 1, avoid, follow, wander,
-the mapper unless ``--no-mapper``) of ``--ticks`` ticks, on a 20 x 16 m box with four 1 m
-boxes in it (written by the bench: the 8 x 6 m arena holds only 33 PeopleBots), the robots
-placed from (3, 3) outwards as the simulator does. Printed per run: the processes
-the supervisor ran (from the service table, checked against the log files the run wrote, one
-per child), the rate (ticks / ``wall_time_s`` of its metrics.json: from the resume to the last
-tick, start-up excluded) and robot-ticks/s, the whole run's wall time (start-up included), its
-CPU (user + system of ``brooks run`` and every process under it, ``os.wait4``) per robot-tick,
-the ticks with no command (summed over the robots; 0 means every robot commanded every tick),
-the load average before the run, and the CPU seconds of each role's processes (sampled from
-``/proc`` every 0.5 s, so the last half second of each is missing).
+the mapper unless ``--no-mapper``) of ``--ticks`` ticks, on a 20 x 16 m box with four 1 m boxes
+in it (written by the bench: the 8 x 6 m arena holds only 33 PeopleBots), the robots placed from
+(3, 3) outwards as the simulator does, with ``--lockstep-timeout 20`` (a tick waits up to 20 s
+for its commands, so the load stalls a run rather than failing it). Printed per run: the
+processes the supervisor ran (from the service table, checked against the log files the run
+wrote, one per child), the rate (ticks / ``wall_time_s`` of its metrics.json: from the resume to
+the last tick, start-up excluded) and robot-ticks/s, the whole run's wall time (start-up
+included), its CPU (user + system of ``brooks run`` and every process under it, ``os.wait4``)
+per robot-tick, the ticks with no command (summed over the robots; 0 means every robot commanded
+every tick), the load average before the run, and the CPU seconds of each role's processes
+(sampled from ``/proc`` every 0.5 s, so the last half second of each is missing).
 """
 
 from __future__ import annotations
@@ -106,7 +107,7 @@ def one_run(robots: int, layout: str, ticks: int, mapper: bool, out: Path, world
     load = os.getloadavg()[0]
     args = [sys.executable, "-m", "brooks", "run", "--out", str(out), "--robots", str(robots)]
     args += ["--layout", layout, "--ticks", str(ticks), "--seed", "1", "--mode", "lockstep"]
-    args += ["--map", str(world)]
+    args += ["--map", str(world), "--lockstep-timeout", "20"]
     args += ["--no-mapper"] if not mapper else []
     t0 = time.monotonic()
     out.mkdir(parents=True, exist_ok=True)
