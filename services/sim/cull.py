@@ -215,8 +215,11 @@ class SonarIndex:
     """
 
     FEW_WALLS = 128
-    FEW_ROBOTS = 32
+    FEW_ROBOTS = 128
     """With at most this many robots all robot pairs are tried (no per-tick robot grid)."""
+    WALL_SHARE = 0.5
+    """Walls are culled only when a cell's list holds on average less than this share of them
+    (in a 12 m box every robot can reach nearly every wall, and the lookup is overhead)."""
 
     def __init__(self, walls, points: np.ndarray, reach: float, cell: float = 0.5):
         self.reach = reach
@@ -226,10 +229,13 @@ class SonarIndex:
             from brooks.services.sim.grid import wall_lists
 
             self.walls = wall_lists(walls, lo, hi, reach, cell=1.0)
+            self.wall_share = float(self.walls.count.mean()) / len(walls)
         self.points = None
         if len(points):
             self.points = Buckets(points, Grid(points.min(axis=0), points.max(axis=0), cell))
 
     def cull_walls(self, robots: int) -> bool:
         """True when ``robots`` sonars should try only the walls near each robot."""
-        return self.walls is not None and robots * self.walls.n_items > self.FEW_WALLS
+        if self.walls is None or robots * self.walls.n_items <= self.FEW_WALLS:
+            return False
+        return self.wall_share < self.WALL_SHARE

@@ -5,7 +5,6 @@ import math
 
 import numpy as np
 import pytest
-from brooks.services.sim.cull import SonarIndex
 from brooks.services.sim.grid import Buckets, Grid
 from brooks.services.sim.simulator import SimConfig, Simulator
 from brooks.services.sim.sonar import SonarModel, SonarParams
@@ -21,12 +20,15 @@ def world(lines=(), points=()) -> World:
     return World(MapData("w", lines=list(lines), points=list(points)))
 
 
-def both(w: World, poses, params=SonarParams(), ring=SONAR_RING, seed=3):
+def both(w: World, poses, params=None, ring=SONAR_RING, seed=3):
     """(culled, brute) ranges of robots at ``poses`` in ``w``, with the same noise draws."""
+    params = params or SonarParams()
     sm = SonarModel(ring, params)
     poses = np.asarray(poses, dtype=float).reshape(-1, 3)
     radii = np.full(len(poses), MODEL.radius)
     index = w.sonar_index(params.max_range + sm.ring)
+    index.FEW_ROBOTS = 16  # these small worlds take every culled path: the robot grid too,
+    index.WALL_SHARE = 1.0  # and the wall lists however many walls a robot can reach
     args = (poses, radii, w.walls, w.points, w.point_radius)
     culled = sm.ranges(*args, np.random.default_rng(seed), index)
     brute = sm.ranges(*args, np.random.default_rng(seed), None)
@@ -65,15 +67,14 @@ def test_culled_clearance_equals_brute_force_on_random_worlds():
 
 
 def test_many_robots_see_each_other_through_the_robot_grid():
-    # 60 robots (more than FEW_ROBOTS, so the per-tick robot grid is used) on a 1 m lattice,
-    # in a box of 70 walls; r0's front transducers see r1 1 m ahead.
+    # 60 robots (more than the 16 of ``both``: the per-tick robot grid is used) on a 1 m
+    # lattice, in a box of 69 walls; r0's front transducers see r1 1 m ahead.
     box = [(x, -1.0, x + 0.2, -1.0) for x in np.arange(-1.0, 13.0, 0.2)][:66]
     box += [(-1.0, -1.0, -1.0, 7.0), (13.0, -1.0, 13.0, 7.0), (-1.0, 7.0, 13.0, 7.0)]
     w = world(box)
     poses = [(float(x), float(y), 0.0) for y in range(6) for x in range(10)]
-    assert len(poses) > SonarIndex.FEW_ROBOTS
-    assert w.sonar_index(5.5).cull_walls(len(poses))
     culled, brute = both(w, poses)
+    assert w.sonar_index(5.0 + SonarModel(SONAR_RING, SonarParams()).ring).cull_walls(len(poses))
     assert np.array_equal(culled, brute)
     front = SONAR_RING[3][0]
     ahead = 1.0 - MODEL.radius - front  # r1 at x = 1, its near side 0.66 m from r0's centre
@@ -104,7 +105,7 @@ def test_an_echo_at_exactly_max_range_is_kept_and_one_beyond_is_not():
     ring = [(0.0, 0.0, 0.0)]
     params = SonarParams(mode="ray", ray_noise=0.0)
     filler = [(100.0 + i, 100.0, 100.5 + i, 100.0) for i in range(140)]  # > FEW_WALLS: cull
-    assert world(filler).sonar_index(5.0).cull_walls(1)
+    assert world(filler).sonar_index(5.0).walls is not None
     at = world([(5.0, -1.0, 5.0, 1.0)] + filler)
     culled, brute = both(at, [(0.0, 0.0, 0.0)], params, ring)
     assert culled[0, 0] == brute[0, 0] == 5.0
