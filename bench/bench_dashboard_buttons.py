@@ -71,7 +71,11 @@ def press(page, label: str, timeout_s: float = 30.0) -> dict:
         "(rx) => !new RegExp(rx).test(document.body.textContent)", arg=rx, timeout=30_000
     )
     page.evaluate(ARM_JS, [f"pending: {label}", rx])
-    page.get_by_role("button", name=label, exact=True).click(timeout=timeout_s * 1000)
+    button = page.get_by_role("button", name=label, exact=True)
+    button.wait_for(state="visible", timeout=timeout_s * 1000)
+    # force: no wait for two equal animation frames (a software-GL page at load 30 draws one
+    # every 1-2 s); still a real mouse press at the button's centre
+    button.click(force=True, timeout=timeout_s * 1000)
     page.wait_for_function(
         "() => window.__bench.want === null", timeout=timeout_s * 1000, polling=50
     )
@@ -82,8 +86,8 @@ def press(page, label: str, timeout_s: float = 30.0) -> dict:
 
 def choose(page, field: str, option: str) -> None:
     """Pick ``option`` in the dropdown labelled ``field``."""
-    page.get_by_label(field, exact=True).first.click(timeout=60_000)
-    page.get_by_role("option", name=option, exact=True).click(timeout=60_000)
+    page.get_by_label(field, exact=True).first.click(force=True, timeout=60_000)
+    page.get_by_role("option", name=option, exact=True).click(force=True, timeout=60_000)
 
 
 def direct(stack: UpStack) -> dict[str, list[float]]:
@@ -120,7 +124,7 @@ def run(mode: str, rounds: int, hide_scene: bool) -> dict:
         with sync_playwright() as p:
             browser = launch(p)
             page = browser.new_page(viewport={"width": 1400, "height": 900})
-            page.goto(address)
+            page.goto(address, timeout=120_000)
             page.add_style_tag(content=HIDE_NOTICES)
             try:
                 page.wait_for_selector("text=/winner: (avoid|follow|wander)/", timeout=180_000)

@@ -5,6 +5,8 @@ button, writes ``pending: kill wander …`` on its section's status line and ope
 notification for the browser that pressed; the request then runs on that same pool thread (a
 ``bus.request`` blocks only it; the pending writes are already queued for the browser), and its
 answer replaces the pending line, with the time it took, and closes the notification's spinner.
+The pending writes are flushed and the request waits ``HOLD_S`` so a fast answer cannot
+overwrite the pending line before it is sent.
 A second press of a button whose request is still out is refused ("still pending"), so a
 double click does not kill twice.
 """
@@ -21,6 +23,10 @@ log = logging.getLogger("brooks.viewer")
 
 NOTE_S = 4.0
 """s a result notification stays open."""
+HOLD_S = 0.05
+"""s the request waits after the pending writes are flushed: viser keeps only the newest value
+of a property per 1/60 s send window, so an answer faster than that would replace the pending
+line before it was ever sent (seen: a 6 ms ``sim pause`` showed no pending)."""
 
 
 def pending_text(label: str) -> str:
@@ -54,9 +60,9 @@ class Control:
     """One button's press: pending state, the request, the answer. ``action() -> str`` does
     the request; ``line`` is the section's status markdown; ``lines`` writes it."""
 
-    def __init__(self, label: str, action, line, lines: Lines, clock=time.monotonic):
+    def __init__(self, label: str, action, line, lines: Lines, clock=time.monotonic, flush=None):
         self.label, self.action, self.line, self.lines = label, action, line, lines
-        self.clock = clock
+        self.clock, self.flush = clock, flush  # flush: the viser server's, sends at once
         self.button = None  # the viser button, set by the panel (greyed while pending)
         self._busy = threading.Lock()
         self.last: tuple[str, float] | None = None  # (answer, s) of the last request
@@ -77,6 +83,9 @@ class Control:
                 note = client.add_notification(
                     self.label, "pending …", loading=True, with_close_button=False
                 )
+            if self.flush is not None:
+                self.flush()  # the pending writes leave now, not with the answer
+                time.sleep(HOLD_S)
             try:
                 text = self.action()
             except Exception as exc:  # a bug or a bus error must not kill the callback

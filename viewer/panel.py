@@ -202,7 +202,7 @@ class Panel:
         section's status markdown, set later when it comes after the buttons) at the press,
         then its answer (``brooks.viewer.controls.Control``)."""
         button = self.server.gui.add_button(label)
-        control = Control(label, action, line, self._lines)
+        control = Control(label, action, line, self._lines, flush=self.server.flush)
         control.button = button
         self.controls[label] = control
 

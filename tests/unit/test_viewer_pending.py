@@ -47,16 +47,26 @@ def test_pending_shows_before_the_request_then_the_answer_and_its_time():
     seen = []
     clock = iter([10.0, 10.25])
 
+    flushed = []
+
     def action():
         # while the request is out: the line says pending, the button is grey, the browser
-        # has a loading notification
-        seen.append((line.content, button.disabled, client.notes[-1].loading))
+        # has a loading notification, and all that was flushed to the browsers
+        seen.append((line.content, button.disabled, client.notes[-1].loading, len(flushed)))
         return "kill wander: ok wander stopped"
 
-    c = Control("kill wander", action, line, Lines(), clock=lambda: next(clock))
+    c = Control(
+        "kill wander",
+        action,
+        line,
+        Lines(),
+        clock=lambda: next(clock),
+        flush=lambda: flushed.append(line.content),
+    )
     c.button = button
     assert c.press(client) == "kill wander: ok wander stopped"
-    assert seen == [(pending_text("kill wander"), True, True)]
+    assert seen == [(pending_text("kill wander"), True, True, 1)]
+    assert flushed == [pending_text("kill wander")]  # flushed once, with the pending line
     assert line.content == "kill wander: ok wander stopped · 0.25 s"
     assert line.content == result_text("kill wander: ok wander stopped", 0.25)
     assert button.disabled is False
