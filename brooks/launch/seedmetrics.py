@@ -97,10 +97,11 @@ def avoid_turns(truth, status, centre: tuple[float, float, float] | None = None)
     turns, starts = [], []
     for run in spells([s.tick for s in status if s.winner == "avoid"]):
         end = run[-1] + 1 if run[-1] + 1 in by_tick else run[-1]
-        path = [by_tick[k].theta for k in range(run[0], end + 1) if k in by_tick]
-        if len(path) >= 2:
+        poses = [by_tick[k] for k in range(run[0], end + 1) if k in by_tick]
+        if len(poses) >= 2:  # a tick without a true pose (a lost Truth) is skipped, not a crash
+            path = [p.theta for p in poses]
             turns.append(float(np.degrees(np.unwrap(path)[-1] - path[0])))
-            starts.append(by_tick[run[0]])
+            starts.append(poses[0])
     out = {
         "avoid_first_turn_deg": round(turns[0], 3) if turns else None,
         "avoid_second_turn_deg": round(turns[1], 3) if len(turns) > 1 else None,

@@ -77,3 +77,13 @@ def test_a_bad_range_part_names_the_file(tmp_path):
     bad.write_text('[expect]\norbit = ">= 1 and about 2"\n')
     with pytest.raises(ScenarioError, match="bad.toml: expect.orbit"):
         load_scenario(bad)
+
+
+def test_avoid_turns_skip_a_tick_whose_true_pose_was_lost():
+    # avoid wins ticks 2-4, but the Truth of tick 2 never arrived: the spell starts at tick 3
+    theta = {0: 0, 1: 0, 3: 30, 4: 60, 5: 90, 6: 90}
+    tr = [truth(k, x=2.0 + k, theta=math.radians(a)) for k, a in theta.items()]
+    st = [status(k, "avoid" if k in (2, 3, 4) else "cruise") for k in range(7)]
+    m = avoid_turns(tr, st, centre=(0.0, 0.0, 1.0))
+    assert m["avoid_first_turn_deg"] == pytest.approx(60.0)
+    assert m["avoid_centre_dist_min_m"] == pytest.approx(5.0)  # tick 3's pose, x = 5
