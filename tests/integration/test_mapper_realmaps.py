@@ -28,13 +28,14 @@ TICKS = 1500
 """Ticks per map here (150 s of robot time)."""
 
 # map: (false share at most, coverage of the seen walls at least) after TICKS ticks. Measured
-# (docs/mapper.md, "Real buildings"): false 0.415, 0.382, 0.467 and seen coverage 0.579, 0.768,
-# 0.685; the extraction before the support check measured false 0.745, 0.557, 0.655 (it fails
-# the false bound on every map) and seen coverage 0.675, 0.718, 0.885.
+# (docs/mapper.md, "Real buildings") with the lines snapped to the map's main directions
+# (rectify.py): false 0.191, 0.168, 0.183 and seen coverage 0.578, 0.811, 0.685 for
+# ActivMediaLab, office, triangle; without the snap (support check only) false 0.415, 0.382,
+# 0.467, so a lost snap fails every map; before the support check 0.745, 0.557, 0.655.
 BOUNDS = {
-    "ActivMediaLab.map": (0.5, 0.45),
-    "office.map": (0.5, 0.45),
-    "triangle.map": (0.5, 0.45),
+    "ActivMediaLab.map": (0.3, 0.45),
+    "office.map": (0.3, 0.45),
+    "triangle.map": (0.3, 0.45),
 }
 
 
@@ -62,6 +63,7 @@ def run_map(path, ticks: int, seed: int = 1) -> dict:
     return map_metrics(snap.xy, snap.lines, world.walls)
 
 
+@pytest.mark.timeout(1200)  # 10 to 20 s a map on a quiet machine; > 300 s was seen at load 77
 @pytest.mark.parametrize("name", sorted(BOUNDS))
 def test_real_map_lines_are_walls(name):
     """Few false lines, and the walls the robot saw are mostly covered by lines."""
