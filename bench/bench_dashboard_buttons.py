@@ -66,6 +66,7 @@ def answer_re(label: str) -> str:
 def press(page, label: str, timeout_s: float = 30.0) -> dict:
     """Press one button; its stamps in ms after the press (pending None if never shown)."""
     rx = answer_re(label)
+    print(f"press {label}", flush=True)
     # an answer still showing from an earlier press (a notification) must go first
     page.wait_for_function(
         "(rx) => !new RegExp(rx).test(document.body.textContent)", arg=rx, timeout=30_000

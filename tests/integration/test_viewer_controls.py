@@ -15,6 +15,7 @@ Speed figures are bench/bench_dashboard_buttons.py's, not this test's.
 
 from __future__ import annotations
 
+import base64
 import re
 import threading
 
@@ -167,8 +168,15 @@ def trail(page, hidden) -> None:
     canvas = (0, 0, 950, 900)  # left of the side panel
 
     def trail_pixels():
-        png = page.screenshot(timeout=180_000)  # software GL at load 30+: slow
-        n = count_colour(png, TRAIL_NEW, tol=30, box=canvas)
+        # the scene's own pixels (viser keeps its drawing buffer): no compositor frame to wait
+        # for, which page.screenshot needs and a software-GL page at load 30+ took > 180 s for
+        url, k = page.evaluate(
+            """() => { const c = document.querySelector('canvas[data-engine]');
+                       return [c.toDataURL('image/png'), c.width / window.innerWidth]; }"""
+        )
+        png = base64.b64decode(url.split(",", 1)[1])
+        box = tuple(int(v * k) for v in canvas)  # viser may draw below the page's pixel ratio
+        n = count_colour(png, TRAIL_NEW, tol=30, box=box)
         return n if n > 40 else 0
 
     wait_for(trail_pixels, timeout=300, interval=2.0, what="trail pixels in the scene")
