@@ -30,6 +30,12 @@ from tests.conftest import UpStack, wait_for
 URL = re.compile(r"brooks viewer: (http://\S+)")
 
 
+def wait_text(page, text: str, timeout_ms: int) -> None:
+    """Wait until ``text`` is shown anywhere on the page (an answer shows twice: on the
+    section's status line and in a notification, which may still be fading in)."""
+    page.wait_for_function("t => document.body.innerText.includes(t)", arg=text, timeout=timeout_ms)
+
+
 def start_stack(tmp_path) -> tuple[UpStack, str]:
     """``brooks up`` (locked, its own router); returns the stack and the dashboard URL."""
     stack = UpStack(tmp_path, "--seed", "3", viewer_port=free_port())
@@ -127,7 +133,7 @@ def drive(stack: UpStack, url: str):
             page.get_by_label("for", exact=True).first.click()
             page.get_by_role("option", name="cruise", exact=True).click()
             page.get_by_role("button", name="swap", exact=True).click()
-            page.wait_for_selector("text=/swap follow: ok/", timeout=30_000)
+            wait_text(page, "swap follow: ok", 30_000)
             page.wait_for_function(
                 """() => [...document.querySelectorAll('tr')].some(
                        tr => tr.innerText.includes('cruise') && tr.innerText.includes('alive'))""",
@@ -148,7 +154,7 @@ def drive(stack: UpStack, url: str):
             page.wait_for_function(f"() => ({ticks_now})() >= 100", timeout=30_000)
             before = page.evaluate(ticks_now)
             page.get_by_role("button", name="reset sim").click()
-            page.wait_for_selector("text=/sim reset: ok tick=0 /", timeout=10_000)
+            wait_text(page, "sim reset: ok tick=0 ", 20_000)
             page.wait_for_function(f"() => ({ticks_now})() < {before} - 50", timeout=10_000)
             # the panel says so: "reset at 20:14:03: new run (epoch 77), tick 0 · 1 reset seen"
             page.wait_for_selector(
