@@ -18,10 +18,15 @@ import logging
 import threading
 from dataclasses import replace
 
-from brooks.services.behaviours.runner import BehaviourNode, RunnerOptions, behaviour_of
+from brooks.services.behaviours.runner import (
+    BehaviourNode,
+    RunnerOptions,
+    behaviour_of,
+    impl_params,
+)
 
 from brooks import bus, fleet, node
-from brooks.behaviour import parse_value, registered
+from brooks.behaviour import registered
 from brooks.keys import check_chunk
 from brooks.messages import ArbiterStatus, Odom, RobotInfo, Sonar
 
@@ -125,14 +130,7 @@ def cli(argv: list[str]) -> int:
     fleet.add_unit_args(parser)
     args = parser.parse_args(argv)
     bus_cfg = bus.bus_from_args(args, parser)
-    if args.impl not in registered():
-        parser.error(f"unknown behaviour {args.impl!r}; registered: {', '.join(registered())}")
-    params = {}
-    for item in args.param:
-        key, sep, value = item.partition("=")
-        if not sep or not key.isidentifier():
-            parser.error(f"--param {item!r}: expected KEY=VALUE")
-        params[key] = parse_value(value)
+    params = impl_params(args, parser)
     name = args.name or args.impl
     try:
         check_chunk(name, "name")

@@ -276,6 +276,20 @@ def main(
     return 0
 
 
+def impl_params(args, parser) -> dict:
+    """The registered behaviour ``args.impl`` names and its ``--param KEY=VALUE`` keyword
+    arguments, checked (a bad one exits 2 through ``parser.error``)."""
+    if args.impl not in registered():
+        parser.error(f"unknown behaviour {args.impl!r}; registered: {', '.join(registered())}")
+    params = {}
+    for item in args.param:
+        key, sep, value = item.partition("=")
+        if not sep or not key.isidentifier():
+            parser.error(f"--param {item!r}: expected KEY=VALUE")
+        params[key] = parse_value(value)
+    return params
+
+
 def cli(argv: list[str]) -> int:
     """``brooks behaviour IMPL ...``; unknown IMPL or bad flags exit 2."""
     parser = node.parser(
@@ -297,14 +311,7 @@ def cli(argv: list[str]) -> int:
     )
     args = parser.parse_args(argv)
     bus_cfg = bus.bus_from_args(args, parser)
-    if args.impl not in registered():
-        parser.error(f"unknown behaviour {args.impl!r}; registered: {', '.join(registered())}")
-    params = {}
-    for item in args.param:
-        key, sep, value = item.partition("=")
-        if not sep or not key.isidentifier():
-            parser.error(f"--param {item!r}: expected KEY=VALUE")
-        params[key] = parse_value(value)
+    params = impl_params(args, parser)
     name = args.name or args.impl
     try:
         check_chunk(name, "name")
