@@ -189,16 +189,7 @@ def no_opinion(
 ) -> Desire:
     """An explicit "no opinion" Desire: the runner still answers every tick (with the
     behaviour's ``report`` of this tick, if any)."""
-    return Desire(
-        robot=robot,
-        name=name,
-        tick=tick,
-        t=t,
-        priority=priority,
-        state=state,
-        epoch=epoch,
-        report=list(report or ()),
-    )
+    return Wish().to_desire(robot, name, tick, t, priority, state, epoch, report)
 
 
 def metrics(report) -> list[Metric]:
